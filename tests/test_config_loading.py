@@ -1,0 +1,53 @@
+"""Config files by path[:variant] and key=value overrides."""
+import textwrap
+
+import pytest
+
+from unimate_jax.config_loading import ConfigError, apply_overrides, load_config
+
+
+@pytest.fixture()
+def config_file(tmp_path):
+    path = tmp_path / "cfg.py"
+    path.write_text(textwrap.dedent("""
+        import ml_collections
+        def get_config(arg=""):
+            c = ml_collections.ConfigDict()
+            c.model = ml_collections.ConfigDict({"width": 8, "dropout": 0.5, "buckets": (16, 32)})
+            c.variant = arg
+            return c
+    """))
+    return path
+
+
+def test_variant_is_passed_and_overrides_apply(config_file):
+    config = load_config(f"{config_file}:small,fused")
+    assert config.variant == "small,fused"
+    apply_overrides(config, ["model.width=32", "model.dropout=1", "model.buckets=[8, 16]"])
+    assert config.model.width == 32
+    assert config.model.dropout == 1.0 and isinstance(config.model.dropout, float)
+    assert config.model.buckets == (8, 16)
+
+
+@pytest.mark.parametrize("override, message", [
+    ("model.depth=3", "unknown config key 'model.depth'"),
+    ("optim.lr=1", "unknown config key 'optim'"),
+    ("model.width", "key=value"),
+    ("model.width='wide'", "bad value"),
+])
+def test_bad_overrides(config_file, override, message):
+    with pytest.raises(ConfigError, match=message):
+        apply_overrides(load_config(str(config_file)), [override])
+
+
+def test_missing_or_broken_config(tmp_path):
+    with pytest.raises(ConfigError, match="not found"):
+        load_config(str(tmp_path / "nope.py"))
+    broken = tmp_path / "broken.py"
+    broken.write_text("def get_config(arg):\n    return 1 / 0\nraise RuntimeError('boom')\n")
+    with pytest.raises(ConfigError, match="RuntimeError: boom"):
+        load_config(str(broken))
+    empty = tmp_path / "empty.py"
+    empty.write_text("x = 1\n")
+    with pytest.raises(ConfigError, match="no get_config"):
+        load_config(str(empty))

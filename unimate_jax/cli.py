@@ -1,0 +1,108 @@
+"""The `unimate` command line.
+
+Each subcommand lives in the module that owns the concept and exposes `main(argv)`; this file
+only dispatches, so `unimate --help` and `unimate inspect` never import JAX. Errors caused by
+bad input (`UnimateError`, missing files) are printed as one line with exit code 2.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import sys
+
+from unimate_jax.errors import UnimateError
+
+# name -> (module with main(argv), one-line description)
+COMMANDS = {
+    "inspect": ("unimate_jax.cli", "print joints, frames, fps, standardised names and the facing pair of a BVH/GLB file"),
+    "model-info": ("unimate_jax.model.info", "print the parameter count and forward FLOPs of a model config"),
+    "zoo": ("unimate_jax.data.zoo", "generate the procedural skeleton zoo (BVH + captions)"),
+    "preprocess": ("unimate_jax.data.curation", "curate BVH/glTF sources into training shards (Alg. 1)"),
+    "train": ("unimate_jax.train.loop", "train TADiT from a config (resumes automatically)"),
+}
+
+
+def _top_level_help() -> str:
+    lines = ["usage: unimate COMMAND [ARGS...]", "", "UniMate in JAX: animate skeletons of any topology from text.", "", "commands:"]
+    lines += [f"  {name:<12} {desc}" for name, (_, desc) in COMMANDS.items()]
+    lines += ["", "Run `unimate COMMAND --help` for the options of a command."]
+    return "\n".join(lines)
+
+
+def inspect_main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="unimate inspect", description=COMMANDS["inspect"][1])
+    parser.add_argument("file", help="a .bvh, .glb or .gltf file")
+    parser.add_argument("--json", action="store_true", help="print machine-readable JSON")
+    args = parser.parse_args(argv)
+
+    from unimate_jax import io, names
+
+    asset = io.load(args.file)
+    skel = asset.skeleton
+    std = names.standardize(skel.names)
+    pair = names.facing_pair(std, skel.names)
+    clips = [{"name": a.name, "frames": a.num_frames, "fps": a.fps,
+              "seconds": round(a.num_frames / a.fps, 3)} for a in asset.animations]
+    info = {
+        "file": args.file,
+        "joints": skel.num_joints,
+        "diameter": round(skel.diameter(), 6),
+        "vertices": int(len(asset.vertices)),
+        "animations": clips,
+        "facing_pair": {
+            "right": None if pair.right is None else skel.names[pair.right],
+            "left": None if pair.left is None else skel.names[pair.left],
+            "source": pair.source, "body_axis": pair.body_axis},
+        "skeleton": [{"index": j, "parent": int(skel.parents[j]) if j else None,
+                      "name": skel.names[j], "standard_name": std[j]}
+                     for j in range(skel.num_joints)],
+    }
+    if args.json:
+        print(json.dumps(info, indent=2))
+        return 0
+    print(f"{args.file}: {skel.num_joints} joints, topology diameter {skel.diameter():.4g}, "
+          f"{len(asset.vertices)} vertices")
+    for c in clips:
+        print(f"  animation {c['name']!r}: {c['frames']} frames at {c['fps']:g} fps ({c['seconds']:g} s)")
+    fp = info["facing_pair"]
+    print(f"  facing pair: {fp['source']}" + (f" (right/head {fp['right']!r}, left/tail {fp['left']!r})"
+                                               if fp["right"] is not None else ""))
+    print(f"  {'#':>3}  {'parent':>6}  {'raw name':<32} standard name")
+    for row in info["skeleton"]:
+        parent = "-" if row["parent"] is None else row["parent"]
+        print(f"  {row['index']:>3}  {parent:>6}  {row['name']:<32} {row['standard_name']}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ("-h", "--help", "help"):
+        print(_top_level_help())
+        return 0
+    if argv[0] in ("-V", "--version"):
+        from unimate_jax import __version__
+        print(f"unimate-jax {__version__}")
+        return 0
+    name, rest = argv[0], argv[1:]
+    if name not in COMMANDS:
+        print(f"error: unknown command {name!r}; choose from {', '.join(COMMANDS)}", file=sys.stderr)
+        return 2
+    try:
+        if name == "inspect":
+            return inspect_main(rest) or 0
+        module = importlib.import_module(COMMANDS[name][0])
+        return module.main(rest) or 0
+    except UnimateError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    except (FileNotFoundError, IsADirectoryError, PermissionError) as e:
+        print(f"error: {e.strerror or e}: {e.filename}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
