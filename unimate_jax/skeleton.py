@@ -17,7 +17,6 @@ import hashlib
 from typing import Sequence
 
 import numpy as np
-import scipy.linalg
 
 from unimate_jax.errors import UnimateError
 
@@ -263,6 +262,8 @@ class Skeleton:
           eigenvector's sign is fixed (largest-magnitude entry positive, ties to the lower index)
           so that descriptors are reproducible; the model must still not rely on the sign.
         """
+        import scipy.linalg  # lazily: `unimate inspect` needs no spectrum
+
         j = self.num_joints
         a = self.adjacency()
         lap = np.diag(a.sum(1)) - a
