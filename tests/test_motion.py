@@ -114,8 +114,11 @@ def test_canonical_properties(clip):
     np.testing.assert_allclose(unit(motion.pair_direction(pos[0], facing)), [0.0, 0.0, 1.0], atol=1e-6)
     # Canonical positions are the source positions under the recorded similarity transform.
     np.testing.assert_allclose(pos, can.transform.apply(kin.world_positions(anim)), atol=1e-12)
-    # The rest pose is only scaled: every clip of a rig shares one canonical skeleton.
-    np.testing.assert_allclose(out.skeleton.offsets, anim.skeleton.offsets * scale, atol=1e-12)
+    # The rest pose is only scaled, and stands over the origin: every clip of a rig shares one
+    # canonical skeleton.
+    np.testing.assert_allclose(out.skeleton.offsets[1:], anim.skeleton.offsets[1:] * scale, atol=1e-12)
+    np.testing.assert_allclose(out.skeleton.offsets[0], [0.0, anim.skeleton.offsets[0, 1] * scale, 0.0],
+                               atol=1e-12)
 
 
 def test_to_source_inverts(clip):
@@ -123,7 +126,7 @@ def test_to_source_inverts(clip):
     can = motion.canonicalize(anim, facing)
     back = can.to_source()
     np.testing.assert_allclose(kin.world_positions(back), kin.world_positions(anim), atol=1e-10)
-    np.testing.assert_allclose(back.skeleton.offsets, anim.skeleton.offsets, atol=1e-12)
+    np.testing.assert_allclose(back.skeleton.offsets[1:], anim.skeleton.offsets[1:], atol=1e-12)
     np.testing.assert_allclose(can.transform.invert(can.transform.apply(anim.root_positions)),
                                anim.root_positions, atol=1e-12)
     # Driving the original rig directly.

@@ -252,7 +252,12 @@ def canonical_skeleton(skeleton: Skeleton, up_axis: str = "y") -> tuple[Skeleton
     skel = _conjugate_skeleton(skeleton, g)
     diameter = skel.diameter()
     scale = 1.0 / diameter if diameter > 1e-12 else 1.0
-    return skel.scaled(scale), scale
+    skel = skel.scaled(scale)
+    # The rest pose stands over the origin like the first frame does, so the rest-position
+    # descriptors do not depend on where the rig was modelled (only the height is kept).
+    offsets = skel.offsets.copy()
+    offsets[0, [0, 2]] = 0.0
+    return skel.with_offsets(offsets), scale
 
 
 def canonicalize(animation: Animation, facing=None, up_axis: str = "y",
