@@ -1,0 +1,50 @@
+"""Shared test fixtures: the real Truebones chicken clips and random-tree animations."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+CHICKEN_DIR = Path(__file__).resolve().parents[1].parent / "shared/data/truebones_chicken"
+
+
+@pytest.fixture(scope="session")
+def chicken_dir() -> Path:
+    """Folder of the four real Truebones chicken BVH clips (skips when absent)."""
+    if not CHICKEN_DIR.is_dir() or not any(CHICKEN_DIR.glob("*.bvh")):
+        pytest.skip(f"Truebones chicken clips not found at {CHICKEN_DIR}")
+    return CHICKEN_DIR
+
+
+def make_random_animation(seed: int, num_joints: int = 8, num_frames: int = 5, *,
+                          translations: bool = False, end_sites: bool = True, fps: float = 30.0):
+    """A random tree with random offsets, rotations, root path (and optionally translations).
+
+    Parents are drawn in a random topological (not BFS) order, so `Skeleton.from_parents`
+    really reorders. Some leaves get End Sites.
+    """
+    from unimate_jax.animation import Animation
+    from unimate_jax.skeleton import Skeleton
+
+    rng = np.random.default_rng(seed)
+    parents = np.array([-1] + [int(rng.integers(0, i)) for i in range(1, num_joints)])
+    offsets = rng.normal(size=(num_joints, 3))
+    names = [f"joint_{i}" for i in range(num_joints)]
+    leaves = sorted(set(range(num_joints)) - set(parents[1:].tolist()))
+    ends = [(k, tuple(rng.normal(size=3))) for k in leaves if end_sites and rng.random() < 0.6]
+    skel, order = Skeleton.from_parents(parents, offsets, names, ends)
+    q = rng.normal(size=(num_frames, num_joints, 4))
+    q /= np.linalg.norm(q, axis=-1, keepdims=True)
+    root = rng.normal(size=(num_frames, 3)) * 3.0
+    local = None
+    if translations:
+        local = skel.offsets[None] + 0.3 * rng.normal(size=(num_frames, num_joints, 3))
+        local[:, 0] = root
+    return Animation(skel, q, root, fps=fps, local_translations=local, name=f"random_{seed}")
+
+
+@pytest.fixture(scope="session")
+def random_animation():
+    """Factory fixture: `random_animation(seed, num_joints=8, num_frames=5, translations=False)`."""
+    return make_random_animation
