@@ -40,7 +40,6 @@ import dataclasses
 import json
 import math
 import os
-import tempfile
 from typing import Iterable
 
 import numpy as np
@@ -49,6 +48,7 @@ from unimate_jax import kinematics
 from unimate_jax import rotations as rot
 from unimate_jax.animation import Animation
 from unimate_jax.errors import UnimateError
+from unimate_jax.fileio import atomic_write_text
 from unimate_jax.skeleton import Skeleton
 
 FEATURE_DIM = 12
@@ -487,19 +487,7 @@ class FeatureStats:
 
     def save(self, path) -> None:
         """Writes JSON atomically (temp file in the same folder + os.replace)."""
-        path = os.fspath(path)
-        folder = os.path.dirname(os.path.abspath(path))
-        fd, tmp = tempfile.mkstemp(prefix=".stats-", suffix=".tmp", dir=folder)
-        try:
-            with os.fdopen(fd, "w") as f:
-                json.dump(self.to_dict(), f, indent=1)
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
+        atomic_write_text(path, json.dumps(self.to_dict(), indent=1, sort_keys=True))
 
     @classmethod
     def load(cls, path) -> "FeatureStats":

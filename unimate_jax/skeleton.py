@@ -14,6 +14,7 @@ from __future__ import annotations
 import collections
 import dataclasses
 import hashlib
+import threading
 from typing import Sequence
 
 import numpy as np
@@ -314,6 +315,7 @@ class Descriptors:
 
 _DESCRIPTOR_CACHE: "collections.OrderedDict[tuple[str, int], Descriptors]" = collections.OrderedDict()
 _CACHE_SIZE = 4096
+_CACHE_LOCK = threading.Lock()  # loader threads share the cache
 
 
 def descriptors(skeleton: Skeleton, m: int = 8, standard_names: Sequence[str] | None = None) -> Descriptors:
@@ -325,10 +327,11 @@ def descriptors(skeleton: Skeleton, m: int = 8, standard_names: Sequence[str] | 
       standard_names: precomputed standardised names; by default `names.standardize(names)`.
     """
     key = (skeleton.key, m)
-    hit = _DESCRIPTOR_CACHE.get(key)
-    if hit is not None and (standard_names is None or tuple(standard_names) == hit.standard_names):
-        _DESCRIPTOR_CACHE.move_to_end(key)
-        return hit
+    with _CACHE_LOCK:
+        hit = _DESCRIPTOR_CACHE.get(key)
+        if hit is not None and (standard_names is None or tuple(standard_names) == hit.standard_names):
+            _DESCRIPTOR_CACHE.move_to_end(key)
+            return hit
     from unimate_jax import names as names_lib  # names imports nothing heavy
 
     std = tuple(standard_names) if standard_names is not None else tuple(
@@ -348,7 +351,8 @@ def descriptors(skeleton: Skeleton, m: int = 8, standard_names: Sequence[str] | 
         eigvals=vals,
         diameter=skeleton.diameter(),
     )
-    _DESCRIPTOR_CACHE[key] = out
-    if len(_DESCRIPTOR_CACHE) > _CACHE_SIZE:
-        _DESCRIPTOR_CACHE.popitem(last=False)
+    with _CACHE_LOCK:
+        _DESCRIPTOR_CACHE[key] = out
+        if len(_DESCRIPTOR_CACHE) > _CACHE_SIZE:
+            _DESCRIPTOR_CACHE.popitem(last=False)
     return out

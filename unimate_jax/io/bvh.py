@@ -18,13 +18,13 @@ from __future__ import annotations
 
 import os
 import re
-import tempfile
 from pathlib import Path
 from typing import Sequence
 
 import numpy as np
 
 from unimate_jax.animation import Animation
+from unimate_jax.fileio import atomic_write_text
 from unimate_jax.io.errors import BVHError
 from unimate_jax.skeleton import Skeleton, SkeletonError
 
@@ -429,21 +429,6 @@ def save_bvh(path: str | os.PathLike, animation: Animation, order: str | Sequenc
     out += ["MOTION", f"Frames: {t}", f"Frame Time: {_fmt(1.0 / animation.fps)}"]
     body = "\n".join(" ".join(_fmt(v) for v in row) for row in data)
     text = "\n".join(out) + "\n" + body + ("\n" if t else "")
-    _atomic_write_text(Path(path), text)
+    atomic_write_text(path, text)
 
 
-def _atomic_write_text(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise

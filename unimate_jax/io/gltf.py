@@ -33,7 +33,6 @@ import dataclasses
 import json
 import os
 import struct
-import tempfile
 import urllib.parse
 import warnings
 from pathlib import Path
@@ -43,6 +42,7 @@ import pygltflib
 
 from unimate_jax import rotations as rot
 from unimate_jax.animation import Animation
+from unimate_jax.fileio import atomic_write_bytes
 from unimate_jax.io.errors import GLTFError
 from unimate_jax.skeleton import Skeleton
 
@@ -858,7 +858,7 @@ def save_gltf(path: str | os.PathLike, asset: RiggedAsset, animation: Animation 
     else:
         gltf.buffers = [pygltflib.Buffer(byteLength=len(data))]
         payload = _glb_bytes(gltf, data)
-    _atomic_write_bytes(path, payload)
+    atomic_write_bytes(path, payload)
 
 
 def _glb_bytes(gltf: pygltflib.GLTF2, data: bytes) -> bytes:
@@ -872,18 +872,3 @@ def _glb_bytes(gltf: pygltflib.GLTF2, data: bytes) -> bytes:
     return b"".join(out)
 
 
-def _atomic_write_bytes(path: Path, payload: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(payload)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise

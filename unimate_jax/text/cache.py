@@ -12,12 +12,12 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import os
-import tempfile
 from pathlib import Path
 from typing import Sequence
 
 import numpy as np
 
+from unimate_jax.fileio import atomic_save_npy
 from unimate_jax.text import TextEncoderError
 
 
@@ -32,16 +32,6 @@ class CacheStats:
         return self.memory_hits + self.disk_hits
 
 
-def _atomic_save(path: Path, array: np.ndarray) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".npy")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.save(f, array)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def _check_list(texts) -> None:
@@ -103,7 +93,7 @@ class EmbeddingCache:
             self.stats.misses += len(missing)
             for key, value in zip(missing, compute(list(missing.values()))):
                 value = np.ascontiguousarray(value, dtype=np.float32)
-                _atomic_save(self.directory / f"{key}{suffix}", value)
+                atomic_save_npy(self.directory / f"{key}{suffix}", value)
                 found[key] = self._memory[key] = value
         return [found[k] for k in keys]
 
