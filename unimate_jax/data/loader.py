@@ -1,0 +1,377 @@
+"""Training input pipeline: balanced sampling -> augmentation -> crop/pad -> padded host batches.
+
+`make_loader(dataset, config, seed=...)` returns a `Loader`, an iterator of `model.batch.Batch`
+pytrees of host numpy arrays:
+
+- `motion.x1` (B, T, J, 12) float32, features normalised by `dataset.stats` (zeros on padding);
+  `motion.frame_mask` (B, T); `motion.text_tokens` (B, L, Dt) and `motion.text_mask` (B, L),
+  the token states of one random caption per clip, cropped/padded to L = `config.text_length`;
+- `skeleton` a `SkeletonBatch` (descriptors of the possibly augmented skeletons, name embeddings
+  of their standardised joint names).
+
+Determinism: the batch at step k is a pure function of (seed, k, process split). Clip indices come
+from `BalancedSampler`; every clip of the global batch gets its own Generator seeded by
+(seed, k, global slot), which drives its augmentation, crop window and caption. So restarting at
+`start_step=k` (or `restore(state())`) reproduces the uninterrupted stream, and the per-process
+batches of P processes concatenate to exactly the single-process batch.
+
+Per clip: crop a random T-frame window (clips of at most T frames are kept whole), augment the
+window (`augment.augment_features`, which re-canonicalises what it changes), else re-canonicalise
+a window that does not start at frame 0 (first root at the origin, first facing along +z, as
+at inference), then zero-pad to T frames with the frame mask.
+
+Shapes: T = `config.num_frames` always. J is the
+joint bucket (`config.joint_buckets`) of the largest skeleton the global batch can produce: the
+source joint counts plus the most joints `add_joints` may insert. The bound is computed from the
+global batch's indices alone, so every process pads to the same J without seeing the other
+processes' augmentations, as `jax.make_array_from_process_local_data` requires.
+
+An augmented clip that fails the self-consistency check is replaced by its un-augmented version
+(counted in `Loader.stats["rejected"]`) rather than by another clip, which keeps the sampled batch
+composition, and therefore resumption and the process split, independent of augmentation outcomes.
+
+Text: any object with `encode_tokens(texts) -> (tokens (N, L', D), mask (N, L'))` and
+`embed(texts) -> (N, D)`; `text.cache.EmbeddingCache` is adapted automatically. Without one, the
+loader uses `HashingTextEncoder`, a deterministic bag-of-words encoder for CPU-scale experiments.
+"""
+from __future__ import annotations
+
+import hashlib
+import re
+import threading
+from typing import Sequence
+
+import numpy as np
+
+from unimate_jax.data import augment as augment_lib
+from unimate_jax.data.sampler import BalancedSampler
+from unimate_jax.errors import UnimateError
+
+
+class LoaderError(UnimateError, ValueError):
+    """A dataset or config the loader cannot use (no clips, no captions, bad sizes)."""
+
+
+def default_config():
+    """Loader settings (an ml_collections ConfigDict; `augment` holds `augment.default_config()`)."""
+    import ml_collections
+    return ml_collections.ConfigDict(dict(
+        global_batch_size=8,
+        num_frames=60,
+        joint_buckets=(16, 32, 64, 96, 128),
+        text_length=32,
+        text_dim=32,  # width of the fallback HashingTextEncoder (match model text/name dims)
+        alpha=0.5,
+        augment_enabled=True,
+        augment=augment_lib.default_config(),
+        canonicalize_windows=True,
+        prefetch=0,  # grain reader threads; 0 = build batches in the calling thread
+        m=8,
+        max_hops=32,
+        max_depth=32,
+    ))
+
+
+# --------------------------------------------------------------------------- text
+_WORD = re.compile(r"[a-z0-9]+")
+
+
+class HashingTextEncoder:
+    """Deterministic bag-of-words text encoder (no model, no training): a cheap CPU stand-in.
+
+    Each lowercase word maps to a fixed pseudo-random unit vector (seeded by blake2b of the word),
+    token states are those vectors, the pooled embedding is their normalised mean. Similar
+    captions share words and so get similar embeddings; that is enough for CPU-scale experiments
+    and tests, not a substitute for FLAN-T5 / MiniLM in real training.
+    """
+
+    def __init__(self, dim: int = 32, max_tokens: int = 64):
+        self.dim = int(dim)
+        self.max_tokens = int(max_tokens)
+        self.id = f"hashing-bow-{self.dim}"
+        self._memo: dict[str, np.ndarray] = {}
+
+    def _word(self, word: str) -> np.ndarray:
+        v = self._memo.get(word)
+        if v is None:
+            seed = int.from_bytes(hashlib.blake2b(word.encode(), digest_size=8).digest(), "little")
+            v = np.random.default_rng(seed).standard_normal(self.dim).astype(np.float32)
+            v /= np.linalg.norm(v)
+            self._memo[word] = v
+        return v
+
+    def _tokens(self, text: str) -> list[str]:
+        if not isinstance(text, str) or not text.strip():
+            raise LoaderError(f"empty or non-string text {text!r}: expected a caption or joint name")
+        return (_WORD.findall(text.lower()) or [text.strip().lower()])[: self.max_tokens]
+
+    def encode_tokens(self, texts: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
+        words = [self._tokens(t) for t in texts]
+        length = max((len(w) for w in words), default=1)
+        tokens = np.zeros((len(words), length, self.dim), np.float32)
+        mask = np.zeros((len(words), length), bool)
+        for i, ws in enumerate(words):
+            tokens[i, : len(ws)] = [self._word(w) for w in ws]
+            mask[i, : len(ws)] = True
+        return tokens, mask
+
+    def embed(self, texts: Sequence[str]) -> np.ndarray:
+        tokens, mask = self.encode_tokens(texts)
+        mean = tokens.sum(1) / np.maximum(mask.sum(1, keepdims=True), 1)
+        return mean / np.maximum(np.linalg.norm(mean, axis=-1, keepdims=True), 1e-12)
+
+
+class CachedText:
+    """Adapts `text.cache.EmbeddingCache` (get / get_tokens) to the loader's text interface."""
+
+    def __init__(self, cache):
+        self.cache = cache
+
+    def encode_tokens(self, texts):
+        return self.cache.get_tokens(list(texts))
+
+    def embed(self, texts):
+        return self.cache.get(list(texts))
+
+
+class EncoderText:
+    """Adapts a `text.encoder.TextEncoder` (encode / embed) to the loader's text interface."""
+
+    def __init__(self, encoder):
+        self.encoder = encoder
+
+    def encode_tokens(self, texts):
+        return self.encoder.encode(list(texts))
+
+    def embed(self, texts):
+        return self.encoder.embed(list(texts))
+
+
+def _text_interface(text, dim: int = 32):
+    if text is None:
+        return HashingTextEncoder(dim)
+    if hasattr(text, "encode_tokens") and hasattr(text, "embed"):
+        return text
+    if hasattr(text, "get_tokens") and hasattr(text, "get"):
+        return CachedText(text)
+    if hasattr(text, "encode") and hasattr(text, "embed"):
+        return EncoderText(text)
+    raise LoaderError(f"text_cache {type(text).__name__} has none of encode_tokens/embed, "
+                      f"get_tokens/get (EmbeddingCache) or encode/embed (TextEncoder)")
+
+
+# --------------------------------------------------------------------------- dataset access
+def _per_clip(dataset, attr: str, record_field: str) -> list:
+    """A per-clip list from `dataset.<attr>` when it has one entry per clip, else the records."""
+    values = getattr(dataset, attr, None)
+    if values is not None and not isinstance(values, (str, bytes)) and len(values) == len(dataset):
+        return list(values)
+    out = []
+    for i in range(len(dataset)):
+        v = getattr(dataset[i], record_field)
+        out.append(v.num_joints if record_field == "skeleton" else v)
+    return out
+
+
+def crop_window(features: np.ndarray, num_frames: int, rng: np.random.Generator):
+    """A random window of at most T frames of a (L, J, 12) clip: (window, start frame)."""
+    length = features.shape[0]
+    if length <= num_frames:
+        return features, 0
+    start = int(rng.integers(0, length - num_frames + 1))
+    return features[start:start + num_frames], start
+
+
+def pad_frames(features: np.ndarray, num_frames: int):
+    """(L <= T, J, 12) -> zero-padded (T, J, 12) and its frame mask (T,) bool."""
+    out = np.zeros((num_frames,) + features.shape[1:], np.float32)
+    out[: features.shape[0]] = features
+    mask = np.zeros(num_frames, bool)
+    mask[: features.shape[0]] = True
+    return out, mask
+
+
+def recanonicalize(features: np.ndarray, skeleton, facing, fps: float = 30.0) -> np.ndarray:
+    """Features of a cropped window re-expressed with its first root at the origin facing +z."""
+    from unimate_jax import motion
+
+    anim = motion.decode(features, skeleton, fps=fps)
+    can = motion.canonicalize(anim, augment_lib.as_facing_pair(facing), fps=fps)
+    return motion.encode(can.animation, can.facing, canonical=False).astype(np.float32)
+
+
+# --------------------------------------------------------------------------- the loader
+class Loader:
+    """Iterator of padded `Batch`es; see the module docstring. Build with `make_loader`."""
+
+    def __init__(self, dataset, config, *, seed: int, process_index: int = 0,
+                 process_count: int = 1, text_cache=None, start_step: int = 0):
+        if len(dataset) == 0:
+            raise LoaderError("dataset has no clips")
+        self.dataset = dataset
+        self.config = config
+        self.seed = int(seed)
+        self.text = _text_interface(text_cache, int(config.get("text_dim", 32)))
+        self.sampler = BalancedSampler(
+            _per_clip(dataset, "skeleton_types", "skeleton_type"), config.global_batch_size,
+            seed=self.seed, alpha=config.alpha, process_index=process_index,
+            process_count=process_count)
+        self._joint_counts = np.asarray(_per_clip(dataset, "num_joints", "skeleton"), np.int64)
+        # Joint addition may not outgrow the largest bucket.
+        self._augment_config = config.augment.copy_and_resolve_references()
+        self._augment_config.max_joints = min(int(config.augment.max_joints),
+                                              max(config.joint_buckets))
+        self.stats = {"rejected": 0, "augmented": 0}
+        self._names_memo: dict[tuple, np.ndarray] = {}
+        self._lock = threading.Lock()
+        self._step = int(start_step)
+        self._iter = None
+
+    # ---------------------------------------------------------------- deterministic pieces
+    def joint_bucket(self, step: int) -> int:
+        """Padded joint count of `step`: bucket of the global batch's largest possible skeleton."""
+        from unimate_jax.model.batch import joint_bucket
+
+        cfg = self.config
+        most = int(self._joint_counts[self.sampler.global_indices(step)].max())
+        a = self._augment_config
+        if cfg.augment_enabled and a.p_add > 0:
+            most = min(most + int(np.ceil(a.add_max_fraction * most)), max(most, a.max_joints))
+        return joint_bucket(most, tuple(cfg.joint_buckets))
+
+    def clip_rng(self, step: int, slot: int) -> np.random.Generator:
+        """The Generator of global slot `slot` at `step` (augmentation, window, caption)."""
+        return np.random.default_rng((self.seed, int(step), int(slot), 0x5EED))
+
+    def _name_embeddings(self, standard_names: tuple) -> np.ndarray:
+        hit = self._names_memo.get(standard_names)
+        if hit is None:
+            hit = np.asarray(self.text.embed(list(standard_names)), np.float32)
+            with self._lock:
+                if len(self._names_memo) > 4096:
+                    self._names_memo.clear()
+                self._names_memo[standard_names] = hit
+        return hit
+
+    def _clip(self, index: int, step: int, slot: int):
+        from unimate_jax.skeleton import descriptors
+
+        cfg = self.config
+        record = self.dataset[int(index)]
+        rng = self.clip_rng(step, slot)
+        skel, std, feats, facing = (record.skeleton, tuple(record.standard_names),
+                                    np.asarray(record.features, np.float32), record.facing)
+        # Crop first: augmentation and re-canonicalisation then only touch the T frames used.
+        feats, start = crop_window(feats, cfg.num_frames, rng)
+        augmented = False
+        if cfg.augment_enabled:
+            try:
+                out = augment_lib.augment_features(skel, std, facing, feats, rng,
+                                                   self._augment_config, with_facing=True)
+            except augment_lib.AugmentationRejected:
+                with self._lock:
+                    self.stats["rejected"] += 1
+            else:
+                augmented = out[0] is not skel
+                if augmented:
+                    with self._lock:
+                        self.stats["augmented"] += 1
+                skel, std, feats, facing = out[0], out[1], np.asarray(out[2], np.float32), out[3]
+        if start > 0 and cfg.canonicalize_windows and not augmented:  # augment re-canonicalises
+            feats = recanonicalize(feats, skel, facing, cfg.augment.get("fps", 30.0))
+        window, frame_mask = pad_frames(feats, cfg.num_frames)
+        captions = tuple(record.captions)
+        if not captions:
+            raise LoaderError(f"clip {getattr(record, 'clip_id', index)!r} has no captions")
+        caption = captions[int(rng.integers(len(captions)))]
+        desc = descriptors(skel, cfg.m, std)
+        return window, frame_mask, caption, desc, self._name_embeddings(std)
+
+    def batch_at(self, step: int):
+        """The `Batch` this process loads at `step` (pure function of seed, step, split)."""
+        from unimate_jax.model.batch import Batch, MotionBatch, build_skeleton_batch
+
+        cfg = self.config
+        jb = self.joint_bucket(step)
+        first_slot = self.sampler.slots().start
+        clips = [self._clip(i, step, first_slot + r) for r, i in enumerate(self.sampler[step])]
+        b, t = len(clips), cfg.num_frames
+        x1 = np.zeros((b, t, jb, 12), np.float32)
+        frame_mask = np.zeros((b, t), bool)
+        for r, (window, mask, _, desc, _) in enumerate(clips):
+            x1[r, :, : desc.num_joints] = self.dataset.stats.normalize(window)
+            x1[r] *= mask[:, None, None]
+            frame_mask[r] = mask
+        tokens, tmask = self.text.encode_tokens([c[2] for c in clips])
+        tokens, tmask = _fit_text(np.asarray(tokens, np.float32), np.asarray(tmask, bool),
+                                  cfg.text_length)
+        skeleton = build_skeleton_batch([c[3] for c in clips], [c[4] for c in clips], jb,
+                                        max_hops=cfg.max_hops, max_depth=cfg.max_depth)
+        return Batch(skeleton=skeleton,
+                     motion=MotionBatch(x1=x1, frame_mask=frame_mask, text_tokens=tokens,
+                                        text_mask=tmask))
+
+    # ---------------------------------------------------------------- iteration and resume
+    def _make_iter(self):
+        import grain
+
+        ds = self.sampler.dataset(self._step).map(lambda item: self.batch_at(item[0]))
+        threads = int(self.config.get("prefetch", 0))
+        options = grain.ReadOptions(num_threads=threads, prefetch_buffer_size=threads)
+        return iter(ds.to_iter_dataset(options))
+
+    def __iter__(self):
+        return self
+
+    def __next__(self):
+        if self._iter is None:
+            self._iter = self._make_iter()
+        batch = next(self._iter)
+        self._step += 1
+        return batch
+
+    @property
+    def step(self) -> int:
+        """The step of the next batch `next()` returns."""
+        return self._step
+
+    def state(self) -> dict:
+        """A few ints that `restore` (or `make_loader(start_step=...)`) resumes from exactly."""
+        return {"step": self._step, "seed": self.seed,
+                "process_index": self.sampler.process_index,
+                "process_count": self.sampler.process_count}
+
+    def restore(self, state: dict) -> None:
+        if int(state["seed"]) != self.seed:
+            raise LoaderError(f"loader state has seed {state['seed']}, this loader {self.seed}")
+        self._step = int(state["step"])
+        self._iter = None
+
+
+def _fit_text(tokens: np.ndarray, mask: np.ndarray, length: int):
+    """Crop / zero-pad token states (N, L', D) and mask (N, L') to L = length."""
+    n, have, d = tokens.shape
+    out = np.zeros((n, length, d), np.float32)
+    out_mask = np.zeros((n, length), bool)
+    k = min(have, length)
+    out[:, :k] = tokens[:, :k] * mask[:, :k, None]
+    out_mask[:, :k] = mask[:, :k]
+    return out, out_mask
+
+
+def make_loader(dataset, config, *, seed: int, process_index: int = 0, process_count: int = 1,
+                text_cache=None, start_step: int = 0) -> Loader:
+    """The training batch iterator (see the module docstring).
+
+    Args:
+      dataset: random-access clips (`data.shards.ShardedDataset` or any sequence of ClipRecords)
+        with `.stats` (FeatureStats) and per-clip skeleton types (`.skeleton_types` with one entry
+        per clip, or `record.skeleton_type`).
+      config: `default_config()`-shaped ConfigDict.
+      seed: stream seed.
+      process_index, process_count: this process's slice of each global batch.
+      text_cache: text interface (see module docstring); None uses `HashingTextEncoder`.
+      start_step: the step of the first batch (exact resume).
+    """
+    return Loader(dataset, config, seed=seed, process_index=process_index,
+                  process_count=process_count, text_cache=text_cache, start_step=start_step)

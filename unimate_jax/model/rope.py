@@ -1,0 +1,82 @@
+"""Rotary position embeddings: 1-D RoPE on frames and Spec-RoPE on joints (paper Sec. 3.2, App. C).
+
+Rotation follows the appendix: channel pair (2n, 2n+1) is multiplied by
+rho(theta_n) = [[cos, sin], [-sin, cos]]. Angles are shared across heads.
+Spec-RoPE angle maps, theta_j = f(s_j) with s_j the joint's m Laplacian eigenvector entries:
+  - `SignNetAngles`: MLP_ang(concat_n(MLP_sym(u_n(j)) + MLP_sym(-u_n(j)))), sign invariant;
+  - `LinearAngles`:  theta = W s_j (Prop. 1: relative in spectral coordinates).
+"""
+from __future__ import annotations
+
+import math
+
+import flax.linen as nn
+import jax.numpy as jnp
+
+
+def rotate(x, angles):
+    """Applies the block-diagonal RoPE rotation.
+
+    Args:
+      x: (..., L, H, Dh) queries or keys.
+      angles: (..., L, Dh/2), broadcast over heads.
+    """
+    cos = jnp.cos(angles)[..., None, :].astype(x.dtype)
+    sin = jnp.sin(angles)[..., None, :].astype(x.dtype)
+    x0, x1 = x[..., 0::2], x[..., 1::2]
+    y0 = cos * x0 + sin * x1
+    y1 = -sin * x0 + cos * x1
+    return jnp.stack([y0, y1], axis=-1).reshape(x.shape)
+
+
+def temporal_angles(num_positions: int, head_dim: int, base: float = 10000.0):
+    """(L, Dh/2) standard RoPE angles omega_n * position, omega_n = base^(-2n/Dh)."""
+    omega = base ** (-jnp.arange(0, head_dim, 2, dtype=jnp.float32) / head_dim)
+    return jnp.arange(num_positions, dtype=jnp.float32)[:, None] * omega[None, :]
+
+
+class SignNetAngles(nn.Module):
+    """Sign-invariant angle map: (B, J, m) eigenvectors -> (B, J, Dh/2) angles."""
+
+    head_dim: int
+    hidden: int = 32
+
+    @nn.compact
+    def __call__(self, eigvecs):
+        def mlp_sym(u):  # shared across the m eigenvectors and both signs
+            h = nn.Dense(self.hidden, name="sym_in",
+                         kernel_init=nn.with_logical_partitioning(nn.initializers.lecun_normal(), (None, None)))(u)
+            h = nn.silu(h)
+            return nn.Dense(self.hidden, name="sym_out",
+                            kernel_init=nn.with_logical_partitioning(nn.initializers.lecun_normal(), (None, None)))(h)
+
+        u = eigvecs.astype(jnp.float32)[..., None]                      # (B, J, m, 1)
+        phi = mlp_sym(jnp.stack([u, -u])).sum(0)                        # (B, J, m, hidden)
+        phi = phi.reshape(phi.shape[:-2] + (-1,))
+        h = nn.silu(nn.Dense(self.hidden * 2, name="ang_in",
+                             kernel_init=nn.with_logical_partitioning(nn.initializers.lecun_normal(), (None, None)))(phi))
+        return nn.Dense(self.head_dim // 2, name="ang_out",
+                        kernel_init=nn.with_logical_partitioning(nn.initializers.lecun_normal(), (None, None)))(h)
+
+
+class LinearAngles(nn.Module):
+    """theta_n(s) = omega_n^T s: (B, J, m) -> (B, J, Dh/2)."""
+
+    head_dim: int
+
+    @nn.compact
+    def __call__(self, eigvecs):
+        # Eigenvector entries are O(1/sqrt(J)); a wide init spreads the angles over a few radians.
+        w = self.param("omega", nn.with_logical_partitioning(
+            nn.initializers.normal(stddev=math.pi), (None, None)),
+            (eigvecs.shape[-1], self.head_dim // 2), jnp.float32)
+        return eigvecs.astype(jnp.float32) @ w
+
+
+def spec_rope_angles(backend: str, head_dim: int, hidden: int = 32, name: str = "spec_rope") -> nn.Module:
+    """The Spec-RoPE angle module for `backend` ("signnet" | "linear")."""
+    if backend == "signnet":
+        return SignNetAngles(head_dim, hidden, name=name)
+    if backend == "linear":
+        return LinearAngles(head_dim, name=name)
+    raise ValueError(f"spec_rope_backend {backend!r}; expected 'signnet' or 'linear'")

@@ -1,0 +1,138 @@
+"""TADiT: the topology-aware diffusion transformer (paper Sec. 3.2, appendix B).
+
+v_theta(x_tau, tau, c, S):
+  T_j   = MLP_fuse([MLP_jt(P(j)), MLP_pa(P(pa_j))])                 skeleton tokens (B, J, d)
+  M_j^t = MLP(m_j^t) + E_depth(D_j) + E_name(name_emb_j)              motion tokens (B, T, J, d)
+  Z     = [T; M]                                                     (B, T+1, J, d)
+  c     = c_tau + c_text + c_topo
+  N x TADiTBlock(Z, c), then the head: root token <- zero-init cross-attention over the non-root
+  tokens of its frame, separate AdaLN-modulated root / non-root MLP decoders (zero-init last
+  layer), skeleton slot dropped, padded joints/frames set to zero -> (B, T, J, 12).
+Nothing depends on the absolute joint index: the root is found through `root_mask`.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+
+from unimate_jax.model.batch import SkeletonBatch
+from unimate_jax.model.blocks import ACT, MultiHeadAttention, TADiTBlock
+from unimate_jax.model.conditioning import (AdaLNModulation, TextConditioner, TimestepEmbedder,
+                                            TopologyConditioner, modulate)
+from unimate_jax.model.layers import MLP, RMSNorm, dense
+from unimate_jax.model.rope import spec_rope_angles, temporal_angles
+
+DTYPES = {"float32": jnp.float32, "bfloat16": jnp.bfloat16}
+
+
+class TADiT(nn.Module):
+    """The velocity network. `config` is the model section (see `unimate_jax.model.config`)."""
+
+    config: Any
+
+    @nn.compact
+    def __call__(self, x_tau, tau, skel: SkeletonBatch, text_tokens, text_mask, frame_mask,
+                 drop_text, return_attention: bool = False):
+        """Args:
+          x_tau: (B, T, J, 12) noisy features; tau: (B,) flow time in [0, 1].
+          skel: SkeletonBatch padded to J joints.
+          text_tokens: (B, L, Dt), text_mask: (B, L) bool, frame_mask: (B, T) bool.
+          drop_text: (B,) bool, true -> null text embedding (CFG).
+        Returns:
+          (B, T, J, 12) float32 velocity, zero on padded joints and frames.
+        """
+        cfg = self.config
+        dt = DTYPES[cfg.dtype]
+        d, hd = cfg.d_model, cfg.d_model // cfg.num_heads
+        b, t, j, _ = x_tau.shape
+        joint_mask = skel.joint_mask.astype(bool)
+        root_mask = skel.root_mask.astype(bool)
+
+        # ---- tokens
+        p_j = MLP(d, dtype=dt, name="mlp_jt")(skel.rest_positions.astype(dt))
+        p_pa = MLP(d, dtype=dt, name="mlp_pa")(skel.parent_rest_positions.astype(dt))
+        skel_tokens = MLP(d, dtype=dt, in_axis="embed", name="mlp_fuse")(jnp.concatenate([p_j, p_pa], -1))
+        depth_emb = nn.Embed(cfg.max_depth + 1, d, dtype=dt, param_dtype=jnp.float32, name="E_depth",
+                             embedding_init=nn.with_logical_partitioning(
+                                 nn.initializers.normal(stddev=0.02), ("table", "embed")))
+        per_joint = depth_emb(jnp.clip(skel.depths, 0, cfg.max_depth))          # (B, J, d)
+        if cfg.use_name_embedding:
+            per_joint = per_joint + dense(d, (None, "embed"), name="E_name", dtype=dt)(skel.name_emb.astype(dt))
+        motion = MLP(d, dtype=dt, name="mlp_motion")(x_tau.astype(dt)) + per_joint[:, None]
+        z = jnp.concatenate([skel_tokens[:, None], motion], axis=1)             # (B, T+1, J, d)
+        z = nn.with_logical_constraint(z, ACT)
+
+        # ---- global condition c = c_tau + c_text + c_topo
+        c = TimestepEmbedder(d, dt, name="t_embed")(tau).astype(jnp.float32)
+        c_text, text_ctx, ctx_mask = TextConditioner(d, dt, name="text")(
+            text_tokens.astype(dt), text_mask.astype(bool), drop_text.astype(bool))
+        c = c + c_text
+        if cfg.use_topo_conditioner:
+            c = c + TopologyConditioner(d, cfg.n_q, dt, name="topo")(skel_tokens, joint_mask)
+
+        # ---- positions: Spec-RoPE angles on joints (shared by all blocks), 1-D RoPE on frames
+        joint_angles = None
+        if cfg.use_spec_rope:
+            joint_angles = spec_rope_angles(cfg.spec_rope_backend, hd, cfg.signnet_hidden)(skel.eigvecs)
+        time_angles = temporal_angles(t + 1, hd, cfg.rope_base)
+        frame_valid = jnp.concatenate([jnp.ones((b, 1), bool), frame_mask.astype(bool)], axis=1)
+
+        for i in range(cfg.num_blocks):
+            z = TADiTBlock(cfg, dt, name=f"block_{i}")(
+                z, c, joint_angles, time_angles, skel.hops, skel.relations, joint_mask, frame_valid,
+                text_ctx, ctx_mask, return_attention)
+
+        # ---- output head. The skeleton slot is dropped first: decoding it and discarding the
+        # result (the paper's order) gives the same output for more work.
+        z = z[:, 1:]
+        hn = RMSNorm(name="head_norm")(z)
+        root_tok = jnp.einsum("bfjd,bj->bfd", hn, root_mask.astype(hn.dtype))[:, :, None]
+        nonroot = joint_mask & ~root_mask
+        ca = MultiHeadAttention(cfg.num_heads, d, impl=cfg.attention_impl, dtype=dt, zero_out=True,
+                                name="root_cross_attn")(
+            root_tok, hn, mask=nonroot[:, None, None, None, :], return_attention=return_attention)
+        # A one-joint skeleton has no non-root keys: skip the update instead of attending to padding.
+        has_nonroot = jnp.any(nonroot, axis=-1)[:, None, None, None]
+        z = z + jnp.where(root_mask[:, None, :, None] & has_nonroot, ca, 0).astype(z.dtype)
+
+        def decoder(name):
+            shift, scale = AdaLNModulation(d, 2, dt, name=f"{name}_adaln")(c)
+            x = modulate(RMSNorm(use_scale=False, name=f"{name}_norm")(z), shift, scale)
+            return MLP(cfg.feature_dim, hidden=d, dtype=dt, in_axis="embed", zero_out=True,
+                       name=f"{name}_decoder")(x)
+
+        out = jnp.where(root_mask[:, None, :, None], decoder("root"), decoder("joint"))
+        out = out.astype(jnp.float32)
+        valid = frame_mask.astype(bool)[:, :, None] & joint_mask[:, None, :]
+        return jnp.where(valid[..., None], out, 0.0)
+
+
+def example_inputs(model_config, batch: int = 1, frames: int | None = None,
+                   joints: int | None = None, text_len: int = 8, seed: int = 0):
+    """Well-formed random inputs (numpy) for init, FLOP counts and benchmarks; see `toy.toy_inputs`."""
+    from unimate_jax.model.toy import toy_inputs
+
+    return toy_inputs(model_config, batch, frames, joints, text_len, seed)
+
+
+def init_params(model: TADiT, rng, joints: int | None = None):
+    """Unboxed float32 params (shapes do not depend on B, T or J)."""
+    args = example_inputs(model.config, batch=1, frames=2, joints=joints)
+    # Jitted (eager init dispatches hundreds of tiny ops one by one), and on CPU compiled without
+    # the expensive LLVM passes: init runs once, and its ~100 RNG calls otherwise take ~4x longer
+    # to compile than to run.
+    lowered = jax.jit(model.init).lower(rng, *args)
+    opts = _FAST_COMPILE if jax.default_backend() == "cpu" else None
+    return nn.unbox(lowered.compile(compiler_options=opts)(rng, *args)["params"])
+
+
+_FAST_COMPILE = {"xla_llvm_disable_expensive_passes": True, "xla_backend_optimization_level": 0}
+
+
+def param_shapes(model: TADiT):
+    """Params as ShapeDtypeStructs, without allocating them."""
+    args = example_inputs(model.config, batch=1, frames=2)
+    return nn.unbox(jax.eval_shape(lambda r: model.init(r, *args), jax.random.key(0))["params"])
