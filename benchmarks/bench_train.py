@@ -1,0 +1,118 @@
+#!/usr/bin/env python
+"""Train-step throughput: steps/s, clips/s, tokens/s and achieved FLOP/s vs dense matmul FLOP/s.
+
+  python benchmarks/bench_train.py                       # tiny (B=8, T=8, J=32) and paper (B=2, T=60, J=64)
+  python benchmarks/bench_train.py --configs paper --batch 2 --frames 60 --joints 64 --steps 5
+
+The step is the real one (`unimate_jax.train.loop.setup`: TADiT + flow loss + AdamW + EMA, jitted
+with donation) on a random but well-formed batch (`model.tadit.example_inputs`). FLOPs per step
+come from XLA's cost analysis of the compiled step; the reference is this machine's f32 dense
+matmul rate (2048^3, jitted). Prints one line per config and a JSON summary.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import sys
+import time
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+
+
+def matmul_flops_per_s(n: int = 2048, repeats: int = 10) -> float:
+    import jax
+    import jax.numpy as jnp
+
+    a = jax.random.normal(jax.random.key(0), (n, n), jnp.float32)
+    b = jax.random.normal(jax.random.key(1), (n, n), jnp.float32)
+    f = jax.jit(lambda x, y: x @ y)
+    f(a, b).block_until_ready()
+    t = time.perf_counter()
+    for _ in range(repeats):
+        out = f(a, b)
+    out.block_until_ready()
+    return 2.0 * n ** 3 * repeats / (time.perf_counter() - t)
+
+
+def _batch(config, batch, frames, joints):
+    from unimate_jax.model.batch import Batch, MotionBatch
+    from unimate_jax.model.tadit import example_inputs
+
+    x, _, skel, text, text_mask, frame_mask, _ = example_inputs(
+        config.model, batch=batch, frames=frames, joints=joints, text_len=16)
+    return Batch(skeleton=skel, motion=MotionBatch(x1=x, frame_mask=frame_mask, text_tokens=text,
+                                                   text_mask=text_mask))
+
+
+def bench(spec: str, batch: int, frames: int, joints: int, steps: int) -> dict:
+    import jax
+
+    from unimate_jax.config_loading import load_config
+    from unimate_jax.train import loop, sharding as shd
+
+    config = load_config(spec)
+    config.train.batch_size = batch
+    config.mesh.shape = (1, 1, 1)
+    run = loop.setup(config, shd.make_mesh(config.mesh, jax.devices()[:1]), process_count=1)
+    host = _batch(config, batch, frames, joints)
+    with jax.set_mesh(run.mesh):
+        state = run.init_state(jax.random.key(0))
+        data = shd.global_batch_from_local(host, run.mesh, 1)
+        fn = run.step_fn(data)
+        t = time.perf_counter()
+        compiled = fn.lower(state, data).compile()
+        compile_s = time.perf_counter() - t
+        cost = compiled.cost_analysis()
+        cost = cost[0] if isinstance(cost, (list, tuple)) else cost
+        flops = float(cost.get("flops", float("nan")))
+        state, m = compiled(state, data)   # warm-up
+        jax.block_until_ready(m)
+        t = time.perf_counter()
+        for _ in range(steps):
+            state, m = compiled(state, data)
+        jax.block_until_ready(m)
+        dt = (time.perf_counter() - t) / steps
+    params = sum(x.size for x in jax.tree.leaves(state.params))
+    tokens = batch * (frames + 1) * joints
+    return {"config": spec, "params": int(params), "batch": batch, "frames": frames, "joints": joints,
+            "compile_s": compile_s, "step_s": dt, "steps_per_s": 1 / dt, "clips_per_s": batch / dt,
+            "tokens_per_s": tokens / dt, "flops_per_step": flops, "achieved_flops_per_s": flops / dt,
+            "loss": float(m["loss"])}
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--configs", default="tiny,paper", help="comma list of tiny, paper or config specs")
+    p.add_argument("--batch", type=int, default=2, help="paper-config batch (tiny uses 8)")
+    p.add_argument("--frames", type=int, default=60)
+    p.add_argument("--joints", type=int, default=64)
+    p.add_argument("--steps", type=int, default=5)
+    p.add_argument("--json", help="also write the results here")
+    args = p.parse_args(argv)
+    ref = matmul_flops_per_s()
+    print(f"dense f32 matmul (2048^3, jit): {ref / 1e9:.1f} GFLOP/s")
+    results = []
+    for name in args.configs.split(","):
+        if name == "tiny":
+            spec, b, t, j = str(ROOT / "configs/tiny.py"), 8, 8, 32
+        elif name == "paper":
+            spec, b, t, j = str(ROOT / "configs/paper.py"), args.batch, args.frames, args.joints
+        else:
+            spec, b, t, j = name, args.batch, args.frames, args.joints
+        r = bench(spec, b, t, j, args.steps)
+        r["matmul_flops_per_s"] = ref
+        r["fraction_of_matmul"] = r["achieved_flops_per_s"] / ref
+        results.append(r)
+        print(f"{name}: {r['params'] / 1e6:.2f}M params, B={b} T={t} J={j}: {r['step_s'] * 1e3:.1f} ms/step, "
+              f"{r['steps_per_s']:.2f} steps/s, {r['clips_per_s']:.1f} clips/s, {r['tokens_per_s']:.0f} tokens/s, "
+              f"{r['flops_per_step'] / 1e9:.2f} GFLOP/step -> {r['achieved_flops_per_s'] / 1e9:.1f} GFLOP/s "
+              f"({100 * r['fraction_of_matmul']:.0f}% of matmul), compile {r['compile_s']:.1f} s")
+    print(json.dumps(results, indent=1))
+    if args.json:
+        pathlib.Path(args.json).write_text(json.dumps(results, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,144 @@
+"""Training machinery: schedule, EMA, the jitted step (loss goes down, NaN guard), metrics, loop."""
+import json
+import math
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+import ml_collections
+import numpy as np
+import pytest
+
+from unimate_jax.train import config as train_config
+from unimate_jax.train import optimizer, sharding, state as state_lib, step as step_lib
+from unimate_jax.train.metrics import MetricsWriter, format_metrics, read_metrics
+
+
+class TinyMLP(nn.Module):
+    @nn.compact
+    def __call__(self, x):
+        w1 = self.param("w1", nn.with_logical_partitioning(nn.initializers.lecun_normal(), ("embed", "mlp")), (4, 16))
+        w2 = self.param("w2", nn.with_logical_partitioning(nn.initializers.lecun_normal(), ("mlp", "embed")), (16, 1))
+        return jnp.tanh(x @ w1) @ w2
+
+
+def _mlp_setup(steps=50, lr=1e-2):
+    tc = train_config.train_config(steps=steps, learning_rate=lr)
+    mc = train_config.mesh_config()
+    model = TinyMLP()
+    init = lambda k: model.init(k, jnp.zeros((1, 4)))["params"]
+
+    def loss_fn(params, batch, rng):
+        noise = 0.0 * jax.random.normal(rng, ())  # uses the rng: it must be a valid key
+        err = model.apply({"params": params}, batch["x"])[:, 0] - batch["y"] + noise
+        mse = jnp.mean(err ** 2)
+        return mse, {"loss_mse": mse}
+
+    tx, sched = optimizer.make_optimizer(tc), optimizer.make_schedule(tc)
+    mesh = sharding.make_mesh(mc)
+    rules = sharding.logical_rules(mc)
+    boxed = jax.eval_shape(lambda k: state_lib.init_state(init, tx, k, boxed=True), jax.random.key(0))
+    shard = sharding.state_shardings(boxed, mesh, rules)
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(16, 4)).astype(np.float32)
+    batch = {"x": x, "y": np.sin(x.sum(-1)).astype(np.float32)}
+    fn = step_lib.jit_train_step(step_lib.make_train_step(loss_fn, tx, sched), shard,
+                                 sharding.batch_shardings(batch, mesh), mesh, rules)
+    st = jax.jit(lambda k: state_lib.init_state(init, tx, k), out_shardings=shard)(jax.random.key(0))
+    return fn, st, batch, mesh
+
+
+@pytest.fixture(scope="module")
+def mlp():
+    return _mlp_setup()
+
+
+def test_schedule_warmup_peak_and_floor():
+    tc = train_config.train_config(steps=1000)
+    sched = optimizer.make_schedule(tc)
+    assert optimizer.warmup_steps(tc) == 30                       # 3% of 1000
+    assert float(sched(0)) == 0.0
+    assert float(sched(15)) == pytest.approx(0.5e-4, rel=1e-5)    # linear warm-up
+    assert float(sched(30)) == pytest.approx(1e-4, rel=1e-5)      # peak at the end of warm-up
+    assert float(sched(1000)) == pytest.approx(5e-6, rel=1e-4)    # floor = 5% of the peak
+    mid = 30 + (1000 - 30) // 2                                   # cosine half-way: mean of peak and floor
+    assert float(sched(mid)) == pytest.approx((1e-4 + 5e-6) / 2, rel=1e-3)
+    values = np.array([float(sched(s)) for s in range(30, 1001, 10)])
+    assert np.all(np.diff(values) <= 1e-12) and values.min() >= 5e-6 * (1 - 1e-5)
+
+
+def test_schedule_rejects_bad_values():
+    with pytest.raises(optimizer.OptimizerConfigError, match="train.steps"):
+        optimizer.make_schedule(train_config.train_config(steps=0))
+    with pytest.raises(optimizer.OptimizerConfigError, match="lr_floor"):
+        optimizer.make_schedule(train_config.train_config(lr_floor=2.0))
+
+
+def test_optimizer_is_adamw_with_paper_hyperparameters():
+    tc = train_config.train_config(steps=10, warmup_fraction=0.0)
+    assert (tc.learning_rate, tc.b1, tc.b2, tc.weight_decay, tc.grad_clip) == (1e-4, 0.9, 0.99, 1e-5, 1.0)
+    tx = optimizer.make_optimizer(tc)
+    params = {"w": jnp.ones((3,))}
+    grads = {"w": jnp.array([30.0, 40.0, 0.0])}                   # norm 50 -> clipped to 1
+    upd, _ = tx.update(grads, tx.init(params), params)
+    # After clipping, AdamW's first step moves each coordinate by -lr*sign(g) (bias-corrected),
+    # plus -lr*wd*w; lr at step 0 is the first warm-up value (warm-up of 1 step starts at 0).
+    lr0 = float(optimizer.make_schedule(tc)(0))
+    expect = -lr0 * (np.sign([30.0, 40.0, 0.0]) + 1e-5 * 1.0)
+    np.testing.assert_allclose(np.asarray(upd["w"]), expect, rtol=1e-4, atol=1e-12)
+
+
+def test_ema_decay_formula_and_update():
+    for n in (0, 1, 5, 100, 10**6):
+        assert float(optimizer.ema_decay(n)) == pytest.approx(min(0.9999, (1 + n) / (10 + n)), rel=1e-6)
+    ema = {"a": jnp.zeros(2)}
+    out = optimizer.ema_update(ema, {"a": jnp.ones(2)}, 0)
+    np.testing.assert_allclose(np.asarray(out["a"]), 0.9)         # decay 0.1 at n=0
+
+
+def test_train_step_reduces_loss_and_tracks_ema(mlp):
+    fn, st, batch, mesh = mlp
+    with jax.set_mesh(mesh):
+        gb = sharding.global_batch_from_local(batch, mesh)
+        st = jax.tree.map(jnp.copy, st)
+        first = None
+        for i in range(30):
+            prev_params = st.params
+            st, m = fn(st, gb)
+            first = first if first is not None else float(m["loss"])
+        assert int(st.step) == 30
+        assert float(m["loss"]) < 0.5 * first
+        assert set(m) >= {"loss", "loss_mse", "grad_norm", "param_norm", "lr", "finite"}
+        assert bool(m["finite"]) and math.isfinite(float(m["grad_norm"]))
+        # EMA is a blend of the trajectory: different from the live params, same tree.
+        d = jax.tree.map(lambda a, b: float(jnp.max(jnp.abs(a - b))), st.ema_params, st.params)
+        assert all(v > 0 for v in jax.tree.leaves(d))
+        assert jax.tree.structure(st.ema_params) == jax.tree.structure(st.params)
+
+
+def test_train_step_nan_guard_keeps_state(mlp):
+    fn, st, batch, mesh = mlp
+    bad = dict(batch, x=batch["x"].copy())
+    bad["x"][3, 1] = np.nan
+    with jax.set_mesh(mesh):
+        st = jax.tree.map(jnp.copy, st)
+        st, _ = fn(st, sharding.global_batch_from_local(batch, mesh))
+        before = jax.device_get(st)
+        st2, m = fn(st, sharding.global_batch_from_local(bad, mesh))
+        assert not bool(m["finite"])
+        assert int(st2.step) == int(before.step) == 1
+        for a, b in zip(jax.tree.leaves(jax.device_get(st2.params)), jax.tree.leaves(before.params)):
+            np.testing.assert_array_equal(a, b)
+
+
+def test_metrics_writer_appends_jsonl(tmp_path, capsys):
+    with MetricsWriter(tmp_path) as w:
+        w.write(1, {"loss": np.float32(0.5), "grad_norm": 2.0})
+    with MetricsWriter(tmp_path) as w:
+        w.write(2, {"loss": 0.25})
+    recs = read_metrics(tmp_path)
+    assert [r["step"] for r in recs] == [1, 2] and recs[0]["loss"] == 0.5
+    json.loads((tmp_path / "metrics.jsonl").read_text().splitlines()[0])
+    out = capsys.readouterr().out
+    assert "step 1 | loss 0.5 | grad_norm 2" in out
+    assert format_metrics(3, {"step": 3, "loss": float("nan")}) == "step 3 | loss nan"

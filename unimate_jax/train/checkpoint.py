@@ -1,0 +1,108 @@
+"""Orbax checkpoints of the train state and the data-loader position, with a model fingerprint.
+
+Layout: `<workdir>/checkpoints/<step>/{state,loader}` (Orbax, async, atomic: a save killed
+half-way leaves only a temporary folder that is ignored) and `<workdir>/checkpoints/
+fingerprint.json`, which records a hash of the model config and of the parameter tree. A
+workdir whose fingerprint differs from the current model is refused before any work starts,
+so a run never silently resumes (or overwrites) another model's checkpoints.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import pathlib
+from typing import Any
+
+import jax
+import orbax.checkpoint as ocp
+
+from unimate_jax.errors import UnimateError
+
+FINGERPRINT = "fingerprint.json"
+
+
+class CheckpointError(UnimateError):
+    """A checkpoint directory that cannot be resumed by this run."""
+
+
+class ForeignCheckpointError(CheckpointError):
+    """The workdir holds checkpoints of a different model (param tree or model config)."""
+
+
+def _sha(obj) -> str:
+    return hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def fingerprint(model_config, abstract_params) -> dict:
+    """Hashes of the model config and of the param tree (paths, shapes, dtypes)."""
+    leaves = jax.tree_util.tree_flatten_with_path(abstract_params)[0]
+    tree = [[jax.tree_util.keystr(p), list(x.shape), str(x.dtype)] for p, x in leaves]
+    model = model_config.to_dict() if hasattr(model_config, "to_dict") else dict(model_config)
+    return {
+        "config_hash": _sha(model),
+        "param_tree_hash": _sha(tree),
+        "param_count": int(sum(int(x.size) for _, x in leaves)),
+        "model_config": json.loads(json.dumps(model, default=str)),
+    }
+
+
+class Checkpointer:
+    """Async Orbax `CheckpointManager` for (TrainState, loader position) pairs."""
+
+    def __init__(self, workdir, *, max_to_keep: int = 3, async_save: bool = True):
+        self.directory = pathlib.Path(workdir).absolute() / "checkpoints"
+        options = ocp.CheckpointManagerOptions(
+            max_to_keep=max_to_keep, create=True, enable_async_checkpointing=async_save)
+        self.manager = ocp.CheckpointManager(self.directory, options=options,
+                                             item_names=("state", "loader"))
+
+    def latest_step(self) -> int | None:
+        return self.manager.latest_step()
+
+    def all_steps(self) -> list[int]:
+        return list(self.manager.all_steps())
+
+    def check_fingerprint(self, expected: dict) -> None:
+        """Writes the fingerprint on first use; raises ForeignCheckpointError on a mismatch."""
+        path = self.directory / FINGERPRINT
+        has_ckpt = self.latest_step() is not None
+        if path.exists():
+            found = json.loads(path.read_text())
+            for key, what in (("param_tree_hash", "parameter tree"), ("config_hash", "model config")):
+                if found.get(key) != expected[key]:
+                    raise ForeignCheckpointError(
+                        f"{self.directory} holds checkpoints of another model ({what} hash "
+                        f"{found.get(key)} != {expected[key]}); use a new --workdir")
+        elif has_ckpt:
+            raise ForeignCheckpointError(
+                f"{self.directory} holds checkpoints without {FINGERPRINT}; not written by this "
+                "trainer, use a new --workdir")
+        elif jax.process_index() == 0:
+            self.directory.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_suffix(".tmp")
+            tmp.write_text(json.dumps(expected, indent=1, sort_keys=True))
+            tmp.replace(path)
+
+    def save(self, step: int, state, loader_state: dict, *, force: bool = False) -> bool:
+        """Starts an async save of `state` and the JSON `loader_state` at `step`."""
+        return self.manager.save(
+            int(step), args=ocp.args.Composite(state=ocp.args.StandardSave(state),
+                                               loader=ocp.args.JsonSave(dict(loader_state))),
+            force=force)
+
+    def restore(self, step: int, abstract_state) -> tuple[Any, dict]:
+        """Restores `step` into the shapes/dtypes/shardings of `abstract_state`."""
+        try:
+            restored = self.manager.restore(
+                int(step), args=ocp.args.Composite(state=ocp.args.StandardRestore(abstract_state),
+                                                   loader=ocp.args.JsonRestore()))
+        except (ValueError, KeyError, TypeError) as e:
+            raise CheckpointError(f"cannot restore {self.directory}/{step}: {e}") from e
+        return restored["state"], dict(restored["loader"])
+
+    def wait(self) -> None:
+        self.manager.wait_until_finished()
+
+    def close(self) -> None:
+        self.manager.wait_until_finished()
+        self.manager.close()

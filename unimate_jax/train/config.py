@@ -1,0 +1,143 @@
+"""Config sections owned by training: `train`, `data` and `mesh`, and their variant tokens.
+
+Imported by `configs/*.py`, so it must not import JAX. The paper recipe (appendix "Training"):
+AdamW 1e-4, betas (0.9, 0.99), wd 1e-5, clip 1.0, cosine with 3% warm-up and a 5% floor, EMA
+min(0.9999, (1+n)/(10+n)), global batch 256 (8 x 32 on 8 GPUs), 100k steps, bf16 compute.
+"""
+from __future__ import annotations
+
+from typing import Callable
+
+import ml_collections
+
+from unimate_jax.errors import UnimateError
+
+
+class TrainConfigError(UnimateError, ValueError):
+    """A bad train/data/mesh variant token or value."""
+
+
+# Logical axis -> mesh axes. Order matters: Linen gives a mesh axis to the first logical axis
+# that asks for it, so "batch" comes first and activations' "embed" stays unsharded when
+# "fsdp" already splits the batch (params have no batch axis, so there "embed" takes "fsdp").
+DEFAULT_RULES = (
+    ("batch", ("data", "fsdp")),
+    ("embed", "fsdp"),
+    ("mlp", "tensor"),
+    ("heads", "tensor"),
+    ("kv", None),
+    ("table", None),
+    ("frames", None),
+    ("joints", None),
+)
+
+
+def train_config(**overrides) -> ml_collections.ConfigDict:
+    t = ml_collections.ConfigDict()
+    t.steps = 100_000
+    t.batch_size = 256              # global batch, split over data x fsdp ranks and processes
+    t.learning_rate = 1e-4
+    t.b1 = 0.9
+    t.b2 = 0.99
+    t.eps = 1e-8
+    t.weight_decay = 1e-5
+    t.grad_clip = 1.0
+    t.warmup_fraction = 0.03
+    t.lr_floor = 0.05               # cosine floor as a fraction of the peak
+    t.ema_max_decay = 0.9999
+    t.seed = 0
+    t.log_every = 50
+    t.checkpoint_every = 1000
+    t.max_to_keep = 3
+    t.async_checkpoint = True
+    t.compilation_cache = True      # persistent XLA cache in <cache>/xla (see data.cache_dir)
+    t.update(overrides)
+    return t
+
+
+def data_config(**overrides) -> ml_collections.ConfigDict:
+    """Where the clips come from + the loader's settings (`unimate_jax.data.loader.default_config`).
+
+    The loader's batch size, joint buckets and descriptor sizes are not here: they are
+    `train.batch_size` and the `model` section's values (see `unimate_jax.train.task`).
+    """
+    from unimate_jax.data import loader  # numpy only
+
+    d = loader.default_config()
+    for key in ("global_batch_size", "joint_buckets", "m", "max_hops", "max_depth"):
+        del d[key]
+    d.dir = ""                      # preprocessed shards; "" -> generated + cached procedural zoo
+    d.text_encoder = "flan-t5-base"  # or "minilm", a local HF directory, or "hashing" (CPU tests)
+    d.zoo_families = ()             # () -> every family
+    d.zoo_clips_per_family = 4
+    d.zoo_frames = 90
+    d.zoo_seed = 0
+    d.cache_dir = ""                # "" -> $UNIMATE_CACHE or ~/.cache/unimate
+    d.update(overrides)
+    return d
+
+
+def mesh_config(**overrides) -> ml_collections.ConfigDict:
+    m = ml_collections.ConfigDict()
+    m.shape = (-1, 1, 1)            # ("data", "fsdp", "tensor"); one -1 takes the rest
+    m.rules = DEFAULT_RULES
+    # Enter mesh.rules while tracing the step, so the model's activation annotations become
+    # sharding constraints. Off by default: XLA propagates batch/param shardings by itself, and
+    # Flax re-boxing of DenseGeneral kernels with tuple features fails under active rules.
+    m.constrain_activations = False
+    m.distributed = False           # force jax.distributed.initialize() (auto under SLURM)
+    m.coordinator_address = ""      # "" -> from the cluster environment
+    m.num_processes = 0
+    m.process_id = -1
+    m.update(overrides)
+    return m
+
+
+def add_sections(config: ml_collections.ConfigDict, *, train=None, data=None, mesh=None):
+    """Adds the `train`, `data`, `mesh` sections (with overrides dicts) to a config."""
+    config.train = train_config(**(train or {}))
+    config.data = data_config(**(data or {}))
+    config.mesh = mesh_config(**(mesh or {}))
+    return config
+
+
+def _int_arg(token: str, arg) -> int:
+    try:
+        return int(arg)
+    except (TypeError, ValueError):
+        raise TrainConfigError(f"variant {token}=N needs an integer, got {arg!r}") from None
+
+
+def _mesh(arg):
+    def handler(config, value):
+        config.mesh.shape = arg(value)
+    return handler
+
+
+def _parse_mesh(value) -> tuple[int, int, int]:
+    try:
+        shape = tuple(int(s) for s in str(value).split("x"))
+    except ValueError:
+        shape = ()
+    if len(shape) != 3:
+        raise TrainConfigError(f"variant mesh=DxFxT needs three sizes like 2x4x1 or -1x2x1, got {value!r}")
+    return shape
+
+
+def _set_int(section: str, key: str, token: str) -> Callable:
+    def handler(config, value):
+        config[section][key] = _int_arg(token, value)
+    return handler
+
+
+TRAIN_VARIANTS: dict[str, Callable] = {
+    # mesh presets: pure data parallel, FSDP over every device, data x fsdp, tensor parallel
+    "dp": _mesh(lambda v: (-1, 1, 1)),
+    "fsdp": _mesh(lambda v: (1, -1, 1)),
+    "dp_fsdp": _mesh(lambda v: (-1, _int_arg("dp_fsdp", v or 2), 1)),
+    "tp": _mesh(lambda v: (-1, 1, _int_arg("tp", v or 2))),
+    "mesh": _mesh(_parse_mesh),
+    "distributed": lambda c, v: c.mesh.__setitem__("distributed", True),
+    "batch": _set_int("train", "batch_size", "batch"),
+    "train_steps": _set_int("train", "steps", "train_steps"),
+}

@@ -1,0 +1,293 @@
+"""The training loop: `train_and_evaluate(config, workdir)` and `unimate train` (`main(argv)`).
+
+Order of work, so that every user error surfaces before anything expensive happens:
+config checks (keys, mesh, batch divisibility) -> distributed init -> data -> abstract state and
+shardings -> checkpoint fingerprint (foreign workdir) -> init or resume -> jitted steps.
+Resuming is automatic: the latest checkpoint in `<workdir>/checkpoints` gives the state and the
+data-loader position (the loader's batch k is a pure function of (seed, k)), so a run killed at
+any point and restarted reproduces the uninterrupted run.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import pathlib
+import sys
+import time
+from typing import Any, Iterator
+
+from unimate_jax.errors import UnimateError
+
+
+class TrainingError(UnimateError):
+    """Training stopped on a condition the user has to look at (non-finite loss, ...)."""
+
+
+class NonFiniteError(TrainingError):
+    """The loss or the gradients became NaN/inf; the last good checkpoint is kept."""
+
+
+@dataclasses.dataclass
+class TrainResult:
+    """What `train_and_evaluate` returns (handy in notebooks and tests)."""
+
+    state: Any                  # final TrainState (global jax.Arrays)
+    step: int                   # steps done in total (including resumed ones)
+    start_step: int             # where this call started (0, or the resumed step)
+    last_metrics: dict          # host floats of the last step
+    workdir: str
+
+
+def _check_config(config) -> None:
+    for section in ("model", "flow", "train", "data", "mesh"):
+        if section not in config:
+            raise TrainingError(f"config has no {section!r} section; expected a config built "
+                                "with unimate_jax.train.config.add_sections")
+    t = config.train
+    if t.steps < 1:
+        raise TrainingError(f"train.steps must be >= 1, got {t.steps}")
+    if t.log_every < 1 or t.checkpoint_every < 1:
+        raise TrainingError("train.log_every and train.checkpoint_every must be >= 1")
+
+
+@dataclasses.dataclass
+class Setup:
+    """Everything compiled-shape-independent that a run (or a test/benchmark) needs on a mesh."""
+
+    mesh: Any
+    rules: tuple                # rules entered while tracing the step (may be empty)
+    tx: Any
+    schedule: Any
+    init_params: Any            # key -> boxed params
+    loss_fn: Any                # (params, batch, rng) -> (loss, terms)
+    state_shardings: Any
+    abstract_state: Any         # ShapeDtypeStructs with shardings
+    local_batch: int
+
+    def init_state(self, rng):
+        from unimate_jax.train.state import init_state
+        import jax
+
+        return jax.jit(lambda k: init_state(self.init_params, self.tx, k),
+                       out_shardings=self.state_shardings)(rng)
+
+    def step_fn(self, batch, ema_max_decay: float = 0.9999):
+        """The jitted step for batches shaped like `batch` (only its tree structure matters)."""
+        from unimate_jax.train import sharding as shd
+        from unimate_jax.train.step import jit_train_step, make_train_step
+
+        return jit_train_step(make_train_step(self.loss_fn, self.tx, self.schedule,
+                                              ema_max_decay=ema_max_decay),
+                              self.state_shardings, shd.batch_shardings(batch, self.mesh),
+                              self.mesh, self.rules)
+
+
+def setup(config, mesh=None, *, stats=None, process_count: int | None = None) -> Setup:
+    """Mesh, optimizer, model/loss and state shardings for `config` (no device work yet).
+
+    Raises ShardingError for an indivisible batch or param before anything is compiled.
+    """
+    import flax.linen as nn
+    import jax
+
+    from unimate_jax.train import sharding as shd
+    from unimate_jax.train import task
+    from unimate_jax.train.optimizer import make_optimizer, make_schedule
+    from unimate_jax.train.state import init_state
+
+    mesh = shd.make_mesh(config.mesh) if mesh is None else mesh
+    rules = shd.logical_rules(config.mesh)
+    # Rules active while tracing turn the model's nn.with_logical_constraint calls into sharding
+    # constraints; off, XLA propagates the batch/param shardings by itself (same numbers).
+    step_rules = rules if config.mesh.get("constrain_activations", False) else ()
+    nproc = jax.process_count() if process_count is None else process_count
+    local_batch = shd.check_global_batch(int(config.train.batch_size), mesh, nproc)
+    tx, schedule = make_optimizer(config.train), make_schedule(config.train)
+    _, init_params, make_loss = task.model_and_loss(config)
+    rng = jax.random.key(int(config.train.seed))
+    boxed = jax.eval_shape(lambda k: init_state(init_params, tx, k, boxed=True), rng)
+    state_sh = shd.state_shardings(boxed, mesh, rules)
+    abstract = nn.unbox(boxed)
+    shd.check_divisible(abstract, state_sh)
+    abstract = jax.tree.map(lambda x, s: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=s),
+                            abstract, state_sh)
+    return Setup(mesh, step_rules, tx, schedule, init_params, make_loss(stats), state_sh, abstract,
+                 local_batch)
+
+
+def _enable_compilation_cache(config) -> None:
+    """Persistent XLA cache under `<cache>/xla`, so a resumed or repeated run skips compiling.
+
+    `$JAX_COMPILATION_CACHE_DIR` wins; `train.compilation_cache=False` turns it off.
+    """
+    import os
+
+    import jax
+
+    from unimate_jax.train import task
+
+    if not config.train.get("compilation_cache", True) or os.environ.get("JAX_COMPILATION_CACHE_DIR"):
+        return
+    jax.config.update("jax_compilation_cache_dir", str(task.cache_root(config) / "xla"))
+
+
+def train_and_evaluate(config, workdir, *, batches: Iterator | None = None,
+                       stream="stdout") -> TrainResult:
+    """Trains TADiT per `config`, writing checkpoints and metrics.jsonl under `workdir`.
+
+    Args:
+      config: full config (model, flow, train, data, mesh sections).
+      workdir: run directory; resumes from its latest checkpoint.
+      batches: optional iterator of this process's host `Batch`es starting at the resumed step
+        (default: the data pipeline of `config.data`).
+      stream: where the per-step lines go (None: silent; metrics.jsonl is written anyway).
+    Returns:
+      TrainResult. Raises UnimateError subclasses for bad configs, foreign checkpoints,
+      indivisible batches and non-finite losses (the CLI prints them as one line).
+    """
+    _check_config(config)
+    if stream == "stdout":
+        stream = sys.stdout
+    import jax
+
+    from unimate_jax.train import sharding as shd
+
+    # Multi-process init must precede any device query (also jax.devices() in make_mesh).
+    shd.maybe_initialize_distributed(config.mesh)
+
+    from unimate_jax.train import task
+
+    _enable_compilation_cache(config)
+    from unimate_jax.train.checkpoint import Checkpointer, fingerprint
+    from unimate_jax.train.metrics import MetricsWriter
+
+    workdir = pathlib.Path(workdir)
+    pid, nproc = jax.process_index(), jax.process_count()
+    mesh = shd.make_mesh(config.mesh)
+    shd.check_global_batch(int(config.train.batch_size), mesh, nproc)  # before touching data
+    text = task.text_interface(config) if batches is None else None  # width check first
+    dataset = task.open_dataset(config) if batches is None else None
+    run = setup(config, mesh, stats=getattr(dataset, "stats", None), process_count=nproc)
+
+    ckpt = Checkpointer(workdir, max_to_keep=int(config.train.max_to_keep),
+                        async_save=bool(config.train.async_checkpoint))
+    writer = None
+    try:
+        ckpt.check_fingerprint(fingerprint(config.model, run.abstract_state.params))
+        start = ckpt.latest_step()
+        steps = int(config.train.steps)
+        with jax.set_mesh(mesh):
+            if start is None:
+                state = run.init_state(jax.random.key(int(config.train.seed)))
+                start, loader_pos = 0, {"step": 0}
+            else:
+                state, loader_pos = ckpt.restore(start, run.abstract_state)
+            if start >= steps:
+                if pid == 0 and stream is not None:
+                    print(f"checkpoint at step {start} >= train.steps={steps}; nothing to do",
+                          file=stream)
+                return TrainResult(state, start, start, {}, str(workdir))
+            if batches is None:
+                batches = task.make_batches(config, dataset, start_step=int(loader_pos["step"]),
+                                            process_index=pid, process_count=nproc, text=text)
+            writer = MetricsWriter(workdir, enabled=pid == 0, stream=stream)
+            if pid == 0 and stream is not None and start:
+                print(f"resuming from step {start} ({ckpt.directory})", file=stream, flush=True)
+            state, last_metrics = _run_steps(config, run, state, batches, start, steps, ckpt, writer)
+        return TrainResult(state, steps, start, last_metrics, str(workdir))
+    finally:
+        if writer is not None:
+            writer.close()
+        ckpt.close()
+
+
+def _run_steps(config, run: Setup, state, batches, start: int, steps: int, ckpt, writer):
+    """The hot loop: dispatch steps asynchronously, sync only at log/checkpoint steps."""
+    import jax
+
+    from unimate_jax.train import sharding as shd
+    from unimate_jax.train import task
+
+    tc = config.train
+    fn = None
+    pending: list[tuple[int, dict]] = []
+    last_time, last_logged, tokens = time.perf_counter(), start, 0
+    last_metrics: dict = {}
+    for step in range(start, steps):
+        batch = shd.global_batch_from_local(next(batches), run.mesh)
+        if fn is None:  # one jitted function; its cache holds one executable per joint bucket
+            fn = run.step_fn(batch, float(tc.ema_max_decay))
+        state, metrics = fn(state, batch)
+        pending.append((step, metrics))
+        tokens += task.tokens_in(batch)
+        done = step + 1
+        log = done % tc.log_every == 0 or done == steps
+        save = done % tc.checkpoint_every == 0 or done == steps
+        if not (log or save):
+            continue
+        host = [{k: v.item() for k, v in m.items()} for m in jax.device_get([m for _, m in pending])]
+        for (s, _), m in zip(pending, host):
+            if not m.pop("finite", True):
+                raise NonFiniteError(
+                    f"non-finite loss or gradients at step {s} (loss {m['loss']}, grad_norm "
+                    f"{m['grad_norm']}); stopped without saving, the last checkpoint "
+                    f"(step {ckpt.latest_step()}) is intact")
+        now = time.perf_counter()
+        dt = max(now - last_time, 1e-9)
+        n = done - last_logged
+        last_metrics = dict(host[-1], steps_per_s=n / dt, clips_per_s=n * tc.batch_size / dt,
+                            tokens_per_s=tokens / dt)
+        if log:
+            writer.write(done, last_metrics)
+        pending, last_time, last_logged, tokens = [], now, done, 0
+        if save:
+            ckpt.save(done, state, {"step": done}, force=True)
+    return state, last_metrics
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="unimate train", description=(
+        "Train TADiT from a python config; resumes automatically from WORKDIR/checkpoints."))
+    p.add_argument("--config", required=True, help="configs/X.py[:variant,tokens]")
+    p.add_argument("--workdir", required=True, help="checkpoints + metrics.jsonl go here")
+    p.add_argument("--steps", type=int, help="override train.steps")
+    p.add_argument("--data", help="preprocessed shard directory (overrides data.dir)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override any config key, e.g. --set train.batch_size=16 (repeatable)")
+    # Multi-process plumbing (launch/local_multiprocess.py sets these; SLURM needs none).
+    p.add_argument("--coordinator_address", help="host:port of process 0")
+    p.add_argument("--num_processes", type=int)
+    p.add_argument("--process_id", type=int)
+    return p
+
+
+def config_from_args(args):
+    """The config of `unimate train` flags: file + variants, --set overrides, then flags."""
+    from unimate_jax.config_loading import apply_overrides, load_config
+
+    config = load_config(args.config)
+    apply_overrides(config, args.set)
+    if args.steps is not None:
+        apply_overrides(config, [f"train.steps={args.steps}"])
+    if args.data is not None:
+        config.data.dir = args.data
+    if args.coordinator_address or args.num_processes or args.process_id is not None:
+        config.mesh.distributed = True
+        config.mesh.coordinator_address = args.coordinator_address or ""
+        config.mesh.num_processes = int(args.num_processes or 0)
+        config.mesh.process_id = -1 if args.process_id is None else int(args.process_id)
+    return config
+
+
+def main(argv=None) -> int:
+    """`unimate train ...`; errors from bad input propagate as UnimateError (the CLI prints one line)."""
+    args = build_parser().parse_args(argv)
+    config = config_from_args(args)
+    train_and_evaluate(config, args.workdir)
+    return 0
+
+
+if __name__ == "__main__":
+    from unimate_jax.cli import main as cli_main
+
+    sys.exit(cli_main(["train", *sys.argv[1:]]))

@@ -1,0 +1,80 @@
+"""Per-step training metrics: one JSON object per logged step in `<workdir>/metrics.jsonl`."""
+from __future__ import annotations
+
+import json
+import math
+import pathlib
+import sys
+from typing import Mapping, TextIO
+
+# Printed first, in this order; any other key follows alphabetically.
+_ORDER = ("loss", "loss_mse", "loss_geo", "loss_smooth", "grad_norm", "param_norm", "lr",
+          "clips_per_s", "tokens_per_s", "steps_per_s")
+
+
+def _plain(value):
+    """numpy / jax scalars -> python floats or ints; non-finite floats stay as JSON NaN/Infinity."""
+    if hasattr(value, "item"):
+        value = value.item()
+    if isinstance(value, bool):
+        return value
+    if isinstance(value, int):
+        return value
+    return float(value)
+
+
+def format_metrics(step: int, metrics: Mapping[str, float]) -> str:
+    """One human-readable line: `step 12 | loss 0.8123 | grad_norm 1.2 | ...`."""
+    keys = [k for k in _ORDER if k in metrics] + sorted(
+        k for k in metrics if k not in _ORDER and k != "step")
+    parts = [f"step {step}"]
+    for k in keys:
+        v = metrics[k]
+        parts.append(f"{k} {v:.4g}" if isinstance(v, float) and math.isfinite(v) else f"{k} {v}")
+    return " | ".join(parts)
+
+
+class MetricsWriter:
+    """Appends `{"step": n, ...}` lines to metrics.jsonl and prints them (process 0 only).
+
+    Appending (not truncating) keeps the history of a resumed run in one file.
+    """
+
+    def __init__(self, workdir, *, enabled: bool = True, stream: TextIO | None | str = "stdout"):
+        self.enabled = enabled
+        self.stream = stream
+        self.path = pathlib.Path(workdir) / "metrics.jsonl"
+        self._file = None
+        if enabled:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._file = open(self.path, "a", encoding="utf-8")
+
+    def write(self, step: int, metrics: Mapping[str, float]) -> dict:
+        record = {"step": int(step), **{k: _plain(v) for k, v in metrics.items()}}
+        if self.enabled:
+            self._file.write(json.dumps(record) + "\n")
+            self._file.flush()
+            if self.stream is not None:
+                # "stdout" resolves at write time, so redirected/captured stdout is honoured.
+                out = sys.stdout if self.stream == "stdout" else self.stream
+                print(format_metrics(record["step"], record), file=out, flush=True)
+        return record
+
+    def close(self):
+        if self._file is not None:
+            self._file.close()
+            self._file = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def read_metrics(workdir) -> list[dict]:
+    """All records of `<workdir>/metrics.jsonl`, in file order."""
+    path = pathlib.Path(workdir) / "metrics.jsonl"
+    if not path.exists():
+        return []
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]

@@ -1,0 +1,164 @@
+"""The UniMate training task: binds TADiT, the flow loss and the data pipeline to the trainer.
+
+The trainer (`state`, `step`, `sharding`, `checkpoint`, `loop`) only sees `init_params(key)`,
+`loss_fn(params, batch, rng) -> (loss, terms)` and an iterator of host batches; this module
+builds those three from a config. The data pipeline is `ShardedDataset(data.dir)` ->
+`make_loader`; with an empty `data.dir` a procedural zoo is generated, curated into shards and
+cached (see `zoo_dataset_dir`).
+"""
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import json
+import os
+import pathlib
+from typing import Any, Callable, Iterator
+
+from unimate_jax.errors import UnimateError
+
+# Keys of `config.data` that are the loader's own settings (see data.loader.default_config);
+# batch size, joint buckets and descriptor sizes come from `train` / `model` instead.
+_FROM_MODEL = ("m", "max_hops", "max_depth", "joint_buckets")
+
+
+class DataSetupError(UnimateError):
+    """The training data cannot be prepared (missing shards, text widths that do not match)."""
+
+
+def cache_root(config) -> pathlib.Path:
+    """`data.cache_dir`, else `$UNIMATE_CACHE`, else `~/.cache/unimate`."""
+    root = config.data.get("cache_dir") or os.environ.get("UNIMATE_CACHE") or "~/.cache/unimate"
+    return pathlib.Path(root).expanduser()
+
+
+def model_and_loss(config):
+    """(model, init_params(key) -> boxed params, loss_fn(params, batch, rng) -> (loss, terms)).
+
+    `terms` are named `loss_mse`, `loss_geo`, `loss_smooth` in the metrics. `stats` (dataset
+    feature statistics for the geodesic term) are bound later by `bind_stats`.
+    """
+    from unimate_jax import flow
+    from unimate_jax.model.tadit import TADiT, example_inputs
+
+    model = TADiT(config.model)
+    example = example_inputs(config.model, batch=1, frames=2)
+
+    def init_params(key):
+        return model.init(key, *example)["params"]
+
+    def make_loss(stats=None):
+        def loss_fn(params, batch, rng):
+            loss, terms = flow.loss_fn(params, model.apply, batch, rng, config, stats)
+            return loss, {f"loss_{k}": v for k, v in terms.items() if k != "total"}
+        return loss_fn
+
+    return model, init_params, make_loss
+
+
+def _zoo_key(config) -> str:
+    d = config.data
+    spec = {"families": list(d.zoo_families), "clips_per_family": int(d.zoo_clips_per_family),
+            "frames": int(d.zoo_frames), "seed": int(d.zoo_seed), "format": 1}
+    return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:12]
+
+
+@contextlib.contextmanager
+def _file_lock(path: pathlib.Path):
+    """Exclusive lock so that concurrent runs (several processes, parallel tests) build once."""
+    import fcntl
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w") as f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
+
+
+def zoo_dataset_dir(config) -> pathlib.Path:
+    """Shards of the procedural zoo for `config.data.zoo_*`, built once into the cache.
+
+    Layout: `<cache>/zoo-<hash>/bvh/` (make_zoo output) and `<cache>/zoo-<hash>/shards/`
+    (curation output; complete when its manifest.json exists).
+    """
+    from unimate_jax.data import curation, zoo
+
+    d = config.data
+    root = cache_root(config) / f"zoo-{_zoo_key(config)}"
+    shards = root / "shards"
+    if (shards / "manifest.json").exists():
+        return shards
+    with _file_lock(root.with_suffix(".lock")):
+        if not (shards / "manifest.json").exists():
+            zoo.make_zoo(root / "bvh", families=tuple(d.zoo_families) or None,
+                         clips_per_family=int(d.zoo_clips_per_family), frames=int(d.zoo_frames),
+                         seed=int(d.zoo_seed))
+            curation.preprocess([root / "bvh"], shards, curation.default_config())
+    return shards
+
+
+def text_interface(config):
+    """The loader's text source: `data.text_encoder` via a disk EmbeddingCache, or "hashing"."""
+    name = config.data.text_encoder
+    mc = config.model
+    if name == "hashing":
+        from unimate_jax.data.loader import HashingTextEncoder
+
+        if mc.text_dim != mc.name_dim:
+            raise DataSetupError(f"data.text_encoder='hashing' needs model.text_dim == model.name_dim, "
+                                 f"got {mc.text_dim} and {mc.name_dim}")
+        return HashingTextEncoder(dim=int(mc.text_dim))
+    from unimate_jax.text import EmbeddingCache, TextEncoder
+
+    encoder = TextEncoder.from_pretrained(name)
+    if encoder.dim != mc.text_dim or encoder.dim != mc.name_dim:
+        raise DataSetupError(
+            f"text encoder {name!r} has width {encoder.dim} but model.text_dim={mc.text_dim}, "
+            f"model.name_dim={mc.name_dim}; use the matching variant (e.g. 'minilm') or "
+            f"data.text_encoder='hashing'")
+    return EmbeddingCache(cache_root(config) / "text" / encoder.id.replace("/", "_"), encoder)
+
+
+def loader_config(config):
+    """The loader's ConfigDict: `config.data`'s loader keys + batch/joint/descriptor sizes."""
+    from unimate_jax.data import loader
+
+    lc = loader.default_config()
+    for key in lc.keys():
+        if key in config.data and key not in _FROM_MODEL:
+            lc[key] = config.data[key]
+    for key in _FROM_MODEL:
+        lc[key] = config.model[key]
+    if "augment" in lc and "m" in lc.augment:
+        lc.augment.m = config.model.m
+    lc.global_batch_size = int(config.train.batch_size)
+    return lc
+
+
+def open_dataset(config):
+    """`ShardedDataset` of `data.dir`, or of the cached zoo when `data.dir` is empty."""
+    from unimate_jax.data.shards import ShardedDataset
+
+    path = pathlib.Path(config.data.dir).expanduser() if config.data.dir else zoo_dataset_dir(config)
+    if not path.exists():
+        raise DataSetupError(f"data.dir {str(path)!r} does not exist; run `unimate preprocess` first")
+    return ShardedDataset(path)
+
+
+def make_batches(config, dataset, *, start_step: int, process_index: int = 0,
+                 process_count: int = 1, text=None) -> Iterator[Any]:
+    """This process's host batches from `start_step` on (the batch at step k is fixed by seed, k)."""
+    from unimate_jax.data.loader import make_loader
+
+    return iter(make_loader(dataset, loader_config(config), seed=int(config.train.seed),
+                            process_index=process_index, process_count=process_count,
+                            text_cache=text if text is not None else text_interface(config),
+                            start_step=start_step))
+
+
+def tokens_in(batch) -> int:
+    """Padded tokens the model processes: B x (T + 1) x J (the skeleton row is prepended)."""
+    b, t, j = batch.motion.x1.shape[:3]
+    return int(b * (t + 1) * j)
