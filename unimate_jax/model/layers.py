@@ -9,20 +9,49 @@ from __future__ import annotations
 from typing import Any, Sequence
 
 import flax.linen as nn
+import jax
 import jax.numpy as jnp
 
 Dtype = Any
 
 
+class Dense(nn.Module):
+    """y = x . W + b contracting `axis` of x; W has shape x.shape[axis] + features.
+
+    Unlike `nn.DenseGeneral`, the kernel is created (and logically boxed) in its final shape, so
+    multi-axis kernels such as q/k/v (embed, heads, kv) shard under logical-axis rules.
+    """
+
+    features: int | tuple[int, ...]
+    axes: tuple[str | None, ...]
+    axis: int | tuple[int, ...] = -1
+    zero: bool = False
+    use_bias: bool = True
+    dtype: Dtype = jnp.float32
+
+    @nn.compact
+    def __call__(self, x):
+        feats = self.features if isinstance(self.features, tuple) else (self.features,)
+        contract = tuple(a % x.ndim for a in (self.axis if isinstance(self.axis, tuple) else (self.axis,)))
+        in_shape = tuple(x.shape[a] for a in contract)
+        n_in = len(in_shape)
+        kinit = (nn.initializers.zeros_init() if self.zero else nn.initializers.lecun_normal(
+            in_axis=tuple(range(n_in)), out_axis=tuple(range(n_in, n_in + len(feats)))))
+        kernel = self.param("kernel", nn.with_logical_partitioning(kinit, tuple(self.axes)),
+                            in_shape + feats, jnp.float32)
+        y = jax.lax.dot_general(x.astype(self.dtype), kernel.astype(self.dtype),
+                                ((contract, tuple(range(n_in))), ((), ())))
+        if self.use_bias:
+            bias = self.param("bias", nn.with_logical_partitioning(
+                nn.initializers.zeros_init(), tuple(self.axes[n_in:])), feats, jnp.float32)
+            y = y + bias.astype(self.dtype)
+        return y
+
+
 def dense(features, axes: Sequence[str | None], *, name: str, dtype: Dtype = jnp.float32,
           zero: bool = False, use_bias: bool = True, axis=-1) -> nn.Module:
-    """A DenseGeneral with logically partitioned kernel/bias; `zero` gives zero-init (AdaLN-Zero)."""
-    kinit = nn.initializers.zeros_init() if zero else nn.initializers.lecun_normal()
-    out_axes = axes[-(len(features) if isinstance(features, tuple) else 1):]
-    return nn.DenseGeneral(
-        features, axis=axis, use_bias=use_bias, dtype=dtype, param_dtype=jnp.float32, name=name,
-        kernel_init=nn.with_logical_partitioning(kinit, tuple(axes)),
-        bias_init=nn.with_logical_partitioning(nn.initializers.zeros_init(), tuple(out_axes)))
+    """A logically partitioned `Dense`; `zero` gives zero-init (AdaLN-Zero)."""
+    return Dense(features, tuple(axes), axis=axis, zero=zero, use_bias=use_bias, dtype=dtype, name=name)
 
 
 class RMSNorm(nn.Module):

@@ -82,9 +82,8 @@ def mesh_config(**overrides) -> ml_collections.ConfigDict:
     m.shape = (-1, 1, 1)            # ("data", "fsdp", "tensor"); one -1 takes the rest
     m.rules = DEFAULT_RULES
     # Enter mesh.rules while tracing the step, so the model's activation annotations become
-    # sharding constraints. Off by default: XLA propagates batch/param shardings by itself, and
-    # Flax re-boxing of DenseGeneral kernels with tuple features fails under active rules.
-    m.constrain_activations = False
+    # sharding constraints (off: XLA propagates the batch/param shardings by itself).
+    m.constrain_activations = True
     m.distributed = False           # force jax.distributed.initialize() (auto under SLURM)
     m.coordinator_address = ""      # "" -> from the cluster environment
     m.num_processes = 0
