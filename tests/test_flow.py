@@ -12,7 +12,7 @@ import pytest
 from unimate_jax import flow
 from unimate_jax.model.batch import Batch, MotionBatch
 from unimate_jax.model.tadit import TADiT, init_params
-from unimate_jax.model.toy import toy_skeleton_batch
+from unimate_jax.model.toy import perturb_zero_params, toy_skeleton_batch
 from unimate_jax.rotations import matrix_to_rot6d
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -98,11 +98,7 @@ def setup():
     cfg = load_tiny()
     model = TADiT(cfg.model)
     params = init_params(model, jax.random.key(0))
-    # open the zero-init head/gates so the loss depends on the text and the params
-    leaves, tree = jax.tree.flatten(params)
-    keys = jax.random.split(jax.random.key(1), len(leaves))
-    params = jax.tree.unflatten(tree, [0.3 * jax.random.normal(k, x.shape) if not np.any(np.asarray(x)) else x
-                                       for k, x in zip(keys, leaves)])
+    params = perturb_zero_params(params, seed=1)  # open the zero-init head and gates
     rng = np.random.default_rng(0)
     skel = toy_skeleton_batch([[0, 0, 1, 1, 2], [0, 0, 0]], 8, cfg.model)
     x1 = rng.normal(size=(2, 6, 8, 12)).astype(np.float32) * skel.joint_mask[:, None, :, None]

@@ -16,7 +16,7 @@ from unimate_jax.model import config as config_lib
 from unimate_jax.model.attention import attention
 from unimate_jax.model.rope import LinearAngles, SignNetAngles, rotate
 from unimate_jax.model.tadit import TADiT, init_params, param_shapes
-from unimate_jax.model.toy import toy_skeleton_batch
+from unimate_jax.model.toy import perturb_zero_params, toy_skeleton_batch
 from unimate_jax.skeleton import Skeleton
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -36,16 +36,6 @@ def load_tiny(variant: str = ""):
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod.get_config(variant)
-
-
-def perturb_zero_params(params, seed=0, scale=0.3):
-    """Replaces every all-zero leaf (AdaLN-Zero gates, zero-init head, biases) by noise, so the
-    network is non-trivial everywhere and equivariance tests exercise every branch."""
-    leaves, treedef = jax.tree.flatten(params)
-    keys = jax.random.split(jax.random.key(seed), len(leaves))
-    out = [scale * jax.random.normal(k, x.shape, x.dtype) if not np.any(np.asarray(x)) else x
-           for k, x in zip(keys, leaves)]
-    return jax.tree.unflatten(treedef, out)
 
 
 @pytest.fixture(scope="session")

@@ -14,7 +14,7 @@ import pytest
 from unimate_jax import flow
 from unimate_jax.model.batch import Batch, MotionBatch
 from unimate_jax.model.tadit import TADiT, init_params
-from unimate_jax.model.toy import toy_skeleton_batch
+from unimate_jax.model.toy import perturb_zero_params, toy_skeleton_batch
 from unimate_jax.rotations import axis_angle_to_matrix, matrix_to_rot6d
 from unimate_jax.sampling import make_sampler
 
@@ -46,10 +46,7 @@ def setup():
     cfg = load_tiny()
     model = TADiT(cfg.model)
     params = init_params(model, jax.random.key(0))
-    leaves, tree = jax.tree.flatten(params)
-    keys = jax.random.split(jax.random.key(1), len(leaves))
-    params = jax.tree.unflatten(tree, [0.3 * jax.random.normal(k, x.shape) if not np.any(np.asarray(x)) else x
-                                       for k, x in zip(keys, leaves)])
+    params = perturb_zero_params(params, seed=1)  # open the zero-init head and gates
     counting = CountingModel(model)
     sample = make_sampler(counting, cfg, compiler_options=FAST if jax.default_backend() == "cpu" else None)
     rng = np.random.default_rng(0)

@@ -54,3 +54,18 @@ def toy_inputs(model_config, batch: int = 1, frames: int | None = None, joints: 
     text = rng.normal(size=(batch, text_len, model_config.text_dim)).astype(np.float32)
     return (x, tau, sb, text, np.ones((batch, text_len), bool), np.ones((batch, t), bool),
             np.zeros((batch,), bool))
+
+
+def perturb_zero_params(params, seed: int = 0, scale: float = 0.3):
+    """Replaces every all-zero leaf (AdaLN-Zero gates, zero-init head, biases) by noise.
+
+    At init the network is the identity with a zero output; tests and notebooks use this to get
+    a non-trivial network in which every branch is exercised.
+    """
+    import jax
+
+    leaves, treedef = jax.tree.flatten(params)
+    keys = jax.random.split(jax.random.key(seed), len(leaves))
+    out = [scale * jax.random.normal(k, x.shape, x.dtype) if not np.any(np.asarray(x)) else x
+           for k, x in zip(keys, leaves)]
+    return jax.tree.unflatten(treedef, out)
