@@ -213,10 +213,16 @@ def _run_steps(config, run: Setup, state, batches, start: int, steps: int, ckpt,
     pending: list[tuple[int, dict]] = []
     last_time, last_logged, tokens = time.perf_counter(), start, 0
     last_metrics: dict = {}
+    compiled_shapes = set()
     for step in range(start, steps):
         batch = shd.global_batch_from_local(next(batches), run.mesh)
         if fn is None:  # one jitted function; its cache holds one executable per joint bucket
             fn = run.step_fn(batch, float(tc.ema_max_decay))
+        shape = tuple(batch.motion.x1.shape)
+        if shape not in compiled_shapes:  # the first step of each bucket pays for a compile
+            compiled_shapes.add(shape)
+            print(f"step {step + 1}: compiling the train step for batch shape {shape} "
+                  "(once per joint bucket)", file=sys.stderr, flush=True)
         state, metrics = fn(state, batch)
         pending.append((step, metrics))
         tokens += task.tokens_in(batch)

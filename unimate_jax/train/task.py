@@ -13,6 +13,7 @@ import hashlib
 import json
 import os
 import pathlib
+import sys
 from typing import Any, Callable, Iterator
 
 from unimate_jax.errors import UnimateError
@@ -92,6 +93,8 @@ def zoo_dataset_dir(config) -> pathlib.Path:
         return shards
     with _file_lock(root.with_suffix(".lock")):
         if not (shards / "manifest.json").exists():
+            print(f"no --data given: building the procedural zoo dataset in {root} (once, cached)",
+                  file=sys.stderr, flush=True)
             zoo.make_zoo(root / "bvh", families=tuple(d.zoo_families) or None,
                          clips_per_family=int(d.zoo_clips_per_family), frames=int(d.zoo_frames),
                          seed=int(d.zoo_seed))
