@@ -5,7 +5,6 @@ import math
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
-import ml_collections
 import numpy as np
 import pytest
 
@@ -103,7 +102,6 @@ def test_train_step_reduces_loss_and_tracks_ema(mlp):
         st = jax.tree.map(jnp.copy, st)
         first = None
         for i in range(30):
-            prev_params = st.params
             st, m = fn(st, gb)
             first = first if first is not None else float(m["loss"])
         assert int(st.step) == 30

@@ -58,6 +58,7 @@ import numpy as np
 from unimate_jax.animation import Animation
 from unimate_jax.data import captions as captions_lib
 from unimate_jax.errors import UnimateError
+from unimate_jax.fileio import atomic_write_text
 from unimate_jax.skeleton import Skeleton
 
 STAGES = ("load", "single_tree", "root_realignment", "phantom_joints", "static", "implausible",
@@ -137,7 +138,7 @@ class Report:
         }
 
     def save(self, path) -> None:
-        _atomic_write_text(Path(path), json.dumps(self.to_dict(), indent=1, sort_keys=True) + "\n")
+        atomic_write_text(path, json.dumps(self.to_dict(), indent=1, sort_keys=True) + "\n")
 
     def table(self) -> str:
         rows = [("stage", "unit", "kept", "discarded", "modified", "discard reasons (notes)")]
@@ -160,11 +161,6 @@ class Report:
 def _reason_kind(reason: str) -> str:
     """The reason category ('static', 'corrupt file', ...): the text before ':' or '('."""
     return re.split(r"[:(]", reason, maxsplit=1)[0].strip()
-
-
-def _atomic_write_text(path: Path, text: str) -> None:
-    from unimate_jax.data.shards import atomic_write_bytes
-    atomic_write_bytes(path, text.encode("utf-8"))
 
 
 # ============================================================================ skeleton-level stages

@@ -35,6 +35,7 @@ import numpy as np
 from unimate_jax import rotations as rot
 from unimate_jax.animation import Animation
 from unimate_jax.errors import UnimateError
+from unimate_jax.fileio import atomic_write_text
 from unimate_jax.skeleton import Skeleton
 
 FPS = 30.0
@@ -915,9 +916,7 @@ def make_zoo(out_dir, families: Sequence[str] | None = None, clips_per_family: i
 
 
 def _atomic_write_json(path: Path, obj) -> None:
-    from unimate_jax.data.shards import atomic_write_bytes
-    text = json.dumps(obj, indent=1, sort_keys=True, ensure_ascii=False) + "\n"
-    atomic_write_bytes(path, text.encode("utf-8"))
+    atomic_write_text(path, json.dumps(obj, indent=1, sort_keys=True, ensure_ascii=False) + "\n")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -17,6 +17,7 @@ import jax
 import orbax.checkpoint as ocp
 
 from unimate_jax.errors import UnimateError
+from unimate_jax.fileio import atomic_write_text
 
 FINGERPRINT = "fingerprint.json"
 
@@ -78,10 +79,7 @@ class Checkpointer:
                 f"{self.directory} holds checkpoints without {FINGERPRINT}; not written by this "
                 "trainer, use a new --workdir")
         elif jax.process_index() == 0:
-            self.directory.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_suffix(".tmp")
-            tmp.write_text(json.dumps(expected, indent=1, sort_keys=True))
-            tmp.replace(path)
+            atomic_write_text(path, json.dumps(expected, indent=1, sort_keys=True))
 
     def save(self, step: int, state, loader_state: dict, *, force: bool = False) -> bool:
         """Starts an async save of `state` and the JSON `loader_state` at `step`."""

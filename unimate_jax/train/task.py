@@ -14,7 +14,7 @@ import json
 import os
 import pathlib
 import sys
-from typing import Any, Callable, Iterator
+from typing import Any, Iterator
 
 from unimate_jax.errors import UnimateError
 
