@@ -39,9 +39,14 @@ def _steps(workdir):
 
 
 def _params(workdir, step):
+    import warnings
+
     import orbax.checkpoint as ocp
 
-    tree = ocp.PyTreeCheckpointer().restore(pathlib.Path(workdir).absolute() / "checkpoints" / str(step) / "state")
+    with warnings.catch_warnings():  # untargeted restore on the topology it was saved on
+        warnings.filterwarnings("ignore", message="Sharding info not provided")
+        tree = ocp.PyTreeCheckpointer().restore(
+            pathlib.Path(workdir).absolute() / "checkpoints" / str(step) / "state")
     return tree["params"], tree["ema_params"]
 
 
