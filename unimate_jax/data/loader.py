@@ -31,7 +31,7 @@ An augmented clip that fails the self-consistency check is replaced by its un-au
 composition, and therefore resumption and the process split, independent of augmentation outcomes.
 
 Text: any object with `encode_tokens(texts) -> (tokens (N, L', D), mask (N, L'))` and
-`embed(texts) -> (N, D)`; `text.cache.EmbeddingCache` is adapted automatically. Without one, the
+`embed(texts) -> (N, D)` (`text.EmbeddingCache` and `text.TextEncoder` have both). Without one, the
 loader uses `HashingTextEncoder`, a deterministic bag-of-words encoder for CPU-scale experiments.
 """
 from __future__ import annotations
@@ -121,43 +121,13 @@ class HashingTextEncoder:
         return mean / np.maximum(np.linalg.norm(mean, axis=-1, keepdims=True), 1e-12)
 
 
-class CachedText:
-    """Adapts `text.cache.EmbeddingCache` (get / get_tokens) to the loader's text interface."""
-
-    def __init__(self, cache):
-        self.cache = cache
-
-    def encode_tokens(self, texts):
-        return self.cache.get_tokens(list(texts))
-
-    def embed(self, texts):
-        return self.cache.get(list(texts))
-
-
-class EncoderText:
-    """Adapts a `text.encoder.TextEncoder` (encode / embed) to the loader's text interface."""
-
-    def __init__(self, encoder):
-        self.encoder = encoder
-
-    def encode_tokens(self, texts):
-        return self.encoder.encode(list(texts))
-
-    def embed(self, texts):
-        return self.encoder.embed(list(texts))
-
-
 def _text_interface(text, dim: int = 32):
     if text is None:
         return HashingTextEncoder(dim)
     if hasattr(text, "encode_tokens") and hasattr(text, "embed"):
-        return text
-    if hasattr(text, "get_tokens") and hasattr(text, "get"):
-        return CachedText(text)
-    if hasattr(text, "encode") and hasattr(text, "embed"):
-        return EncoderText(text)
-    raise LoaderError(f"text_cache {type(text).__name__} has none of encode_tokens/embed, "
-                      f"get_tokens/get (EmbeddingCache) or encode/embed (TextEncoder)")
+        return text  # HashingTextEncoder, text.TextEncoder, text.EmbeddingCache
+    raise LoaderError(f"text_cache {type(text).__name__} has no encode_tokens/embed methods "
+                      f"(use a text.EmbeddingCache, a text.TextEncoder or HashingTextEncoder)")
 
 
 # --------------------------------------------------------------------------- dataset access

@@ -103,6 +103,8 @@ class EmbeddingCache:
         rows = self._lookup(texts, "pooled", ".npy", 1, lambda miss: list(self.encoder.embed(miss)))
         return np.stack(rows) if rows else np.zeros((0, self.encoder.dim), np.float32)
 
+    embed = get  # the data loader's text interface: embed / encode_tokens
+
     def get_tokens(self, texts: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
         """Token states (N, L, D) float32 (zero-padded) and mask (N, L) bool of `texts`.
 
@@ -122,3 +124,5 @@ class EmbeddingCache:
             tokens[i, : r.shape[0]] = r
             mask[i, : r.shape[0]] = True
         return tokens, mask
+
+    encode_tokens = get_tokens
