@@ -10,39 +10,14 @@ measured in the same run.
 from __future__ import annotations
 
 import argparse
-import statistics
 import time
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-
-def _median_time(fn, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn())
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
-
-
-def _flops(compiled) -> float:
-    cost = compiled.cost_analysis()
-    if isinstance(cost, (list, tuple)):
-        cost = cost[0] if cost else {}
-    return float((cost or {}).get("flops", float("nan")))
-
-
-def matmul_flops_per_s(sizes=(512, 1024, 2048), repeats: int = 5) -> dict:
-    """Best dense f32 matmul throughput over a few square sizes (FLOP/s)."""
-    out = {}
-    for n in sizes:
-        a = jax.random.normal(jax.random.key(0), (n, n), jnp.float32)
-        f = jax.jit(lambda x: x @ x)
-        jax.block_until_ready(f(a))
-        out[n] = 2.0 * n ** 3 / _median_time(lambda: f(a), repeats)
-    return out
+from common import matmul_flops_per_s, median_time  # benchmarks/ is on sys.path when run
+from unimate_jax.model.info import cost_flops
 
 
 def _compile(fn, *args, **kw):
@@ -74,16 +49,16 @@ def bench(spec: str, batch: int, frames: int | None, joints: int | None, steps: 
     res = dict(config=spec, params=n_params, batch=batch, frames=frames, joints=real_joints, bucket=jb)
 
     fwd, res["forward_compile_s"] = _compile(model.apply, {"params": params}, *inputs)
-    res["forward_flops"] = _flops(fwd)
-    res["forward_s"] = _median_time(lambda: fwd({"params": params}, *inputs), repeats)
+    res["forward_flops"] = cost_flops(fwd)
+    res["forward_s"] = median_time(lambda: fwd({"params": params}, *inputs), repeats)
 
     motion = MotionBatch(x1=x, frame_mask=fmask, text_tokens=text, text_mask=tmask)
     b = Batch(skeleton=skel, motion=motion)
     grad_fn = lambda p, bb, r: jax.value_and_grad(
         lambda q: flow.loss_fn(q, model.apply, bb, r, config), has_aux=True)(p)
     fb, res["fwd_bwd_compile_s"] = _compile(grad_fn, params, b, jax.random.key(1))
-    res["fwd_bwd_flops"] = _flops(fb)
-    res["fwd_bwd_s"] = _median_time(lambda: fb(params, b, jax.random.key(1)), repeats)
+    res["fwd_bwd_flops"] = cost_flops(fb)
+    res["fwd_bwd_s"] = median_time(lambda: fb(params, b, jax.random.key(1)), repeats)
 
     sample = make_sampler(model, config)
     scale = jnp.asarray(config.sampling.cfg_scale, jnp.float32)
@@ -91,12 +66,12 @@ def bench(spec: str, batch: int, frames: int | None, joints: int | None, steps: 
     t0 = time.perf_counter()
     compiled = sample.jitted.lower(*args, num_steps=steps).compile()  # the function sample() runs
     res["sample_compile_s"] = time.perf_counter() - t0
-    res["sample_s"] = _median_time(lambda: compiled(*args), sample_repeats)
+    res["sample_s"] = median_time(lambda: compiled(*args), sample_repeats)
     # XLA counts a scan body once: sampling FLOPs = steps x one forward at batch 2B.
     x2 = [np.concatenate([a, a]) for a in (x, tau, text, tmask, fmask, drop)]
     skel2 = jax.tree.map(lambda a: np.concatenate([a, a]), skel)
     fwd2, _ = _compile(model.apply, {"params": params}, x2[0], x2[1], skel2, x2[2], x2[3], x2[4], x2[5])
-    res["sample_flops"] = steps * _flops(fwd2)
+    res["sample_flops"] = steps * cost_flops(fwd2)
     res["steps"] = steps
     return res
 

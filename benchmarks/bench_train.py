@@ -19,20 +19,8 @@ import time
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
-
-def matmul_flops_per_s(n: int = 2048, repeats: int = 10) -> float:
-    import jax
-    import jax.numpy as jnp
-
-    a = jax.random.normal(jax.random.key(0), (n, n), jnp.float32)
-    b = jax.random.normal(jax.random.key(1), (n, n), jnp.float32)
-    f = jax.jit(lambda x, y: x @ y)
-    f(a, b).block_until_ready()
-    t = time.perf_counter()
-    for _ in range(repeats):
-        out = f(a, b)
-    out.block_until_ready()
-    return 2.0 * n ** 3 * repeats / (time.perf_counter() - t)
+from common import matmul_flops_per_s  # noqa: E402  (benchmarks/ is on sys.path when run)
+from unimate_jax.model.info import cost_flops  # noqa: E402
 
 
 def _batch(config, batch, frames, joints):
@@ -63,9 +51,7 @@ def bench(spec: str, batch: int, frames: int, joints: int, steps: int) -> dict:
         t = time.perf_counter()
         compiled = fn.lower(state, data).compile()
         compile_s = time.perf_counter() - t
-        cost = compiled.cost_analysis()
-        cost = cost[0] if isinstance(cost, (list, tuple)) else cost
-        flops = float(cost.get("flops", float("nan")))
+        flops = cost_flops(compiled)
         state, m = compiled(state, data)   # warm-up
         jax.block_until_ready(m)
         t = time.perf_counter()
@@ -90,7 +76,7 @@ def main(argv=None) -> int:
     p.add_argument("--steps", type=int, default=5)
     p.add_argument("--json", help="also write the results here")
     args = p.parse_args(argv)
-    ref = matmul_flops_per_s()
+    ref = matmul_flops_per_s(sizes=(2048,))[2048]
     print(f"dense f32 matmul (2048^3, jit): {ref / 1e9:.1f} GFLOP/s")
     results = []
     for name in args.configs.split(","):

@@ -13,7 +13,8 @@ import jax
 import numpy as np
 
 
-def _cost_flops(compiled) -> float:
+def cost_flops(compiled) -> float:
+    """FLOPs of a compiled XLA computation from its cost analysis (NaN when unavailable)."""
     cost = compiled.cost_analysis()
     if isinstance(cost, (list, tuple)):  # older jax returned one dict per device program
         cost = cost[0] if cost else {}
@@ -23,7 +24,7 @@ def _cost_flops(compiled) -> float:
 def forward_flops(model, params, inputs) -> float:
     """XLA-counted FLOPs of model.apply on `inputs` (params may be ShapeDtypeStructs)."""
     compiled = jax.jit(model.apply).lower({"params": params}, *inputs).compile()
-    return _cost_flops(compiled)
+    return cost_flops(compiled)
 
 
 def model_info(config, batch: int = 1, frames: int | None = None, joints: int | None = None) -> dict:
