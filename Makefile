@@ -18,7 +18,7 @@ $(VENV)/.installed: pyproject.toml | $(BIN)/activate
 setup: $(VENV)/.installed
 
 demo: setup
-	$(BIN)/unimate inspect unimate_jax/assets/Chicken_Walk.bvh
+	$(BIN)/unimate inspect unimate_jax/assets/truebones_chicken/Chicken_Walk.bvh
 
 test: setup
 	$(BIN)/python -m pytest

@@ -6,7 +6,7 @@ import sys
 
 import pytest
 
-ASSET = pathlib.Path(__file__).resolve().parents[1] / "unimate_jax" / "assets" / "Chicken_Walk.bvh"
+ASSET = pathlib.Path(__file__).resolve().parents[1] / "unimate_jax" / "assets" / "truebones_chicken" / "Chicken_Walk.bvh"
 
 
 def run_cli(*args, cwd=None):

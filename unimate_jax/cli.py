@@ -15,6 +15,9 @@ from unimate_jax.errors import UnimateError
 
 # name -> (module with main(argv), one-line description)
 COMMANDS = {
+    "animate": ("unimate_jax.animate_cli:animate_main", "animate a rigged asset (.glb/.gltf/.bvh/.fbx) from a text prompt"),
+    "sample": ("unimate_jax.animate_cli:sample_main", "batch sampling for evaluation from a JSONL of (asset, prompt, seed, frames)"),
+    "export": ("unimate_jax.model_file", "write a training workdir's EMA params + stats + config as one model file"),
     "inspect": ("unimate_jax.cli", "print joints, frames, fps, standardised names and the facing pair of a BVH/GLB file"),
     "model-info": ("unimate_jax.model.info", "print the parameter count and forward FLOPs of a model config"),
     "zoo": ("unimate_jax.data.zoo", "generate the procedural skeleton zoo (BVH + captions)"),
@@ -91,13 +94,11 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if name == "inspect":
             return inspect_main(rest) or 0
-        module = importlib.import_module(COMMANDS[name][0])
-        return module.main(rest) or 0
+        module_name, _, func = COMMANDS[name][0].partition(":")
+        module = importlib.import_module(module_name)
+        return getattr(module, func or "main")(rest) or 0
     except UnimateError as e:
         print(f"error: {e}", file=sys.stderr)
-        return 2
-    except (FileNotFoundError, IsADirectoryError, PermissionError) as e:
-        print(f"error: {e.strerror or e}: {e.filename}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
@@ -106,7 +107,10 @@ def main(argv: list[str] | None = None) -> int:
         import os
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
-
+    except OSError as e:  # missing files, unwritable outputs, full disks: one line, exit 2
+        where = f": {e.filename}" if getattr(e, "filename", None) else ""
+        print(f"error: {e.strerror or e}{where}", file=sys.stderr)
+        return 2
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -27,11 +27,11 @@ def make_sampler(model, config, compiler_options=None):
     default_scale = float(config.sampling.cfg_scale)
 
     def _sample(params, rng, skel, text_tokens, text_mask, frame_mask, known_values, known_mask,
-                cfg_scale, num_steps):
+                cfg_scale, noise, num_steps):
         b, t = frame_mask.shape
         j = skel.joint_mask.shape[1]
         shape = (b, t, j, feature_dim)
-        x0 = jax.random.normal(rng, shape, jnp.float32)
+        x0 = jax.random.normal(rng, shape, jnp.float32) if noise is None else noise.astype(jnp.float32)
         if known_values is not None:
             known = known_mask[..., None]
             x_known = jnp.asarray(known_values, jnp.float32)
@@ -59,14 +59,14 @@ def make_sampler(model, config, compiler_options=None):
     jitted = jax.jit(_sample, static_argnames=("num_steps",), compiler_options=compiler_options)
 
     def sample(params, rng, skel, text_tokens, text_mask, frame_mask, known_values=None,
-               known_mask=None, cfg_scale=None, num_steps=None):
+               known_mask=None, cfg_scale=None, num_steps=None, noise=None):
         scale = default_scale if cfg_scale is None else cfg_scale
         if known_values is not None:
             shape = tuple(frame_mask.shape) + (skel.joint_mask.shape[1],)
             known_mask = (jnp.ones(shape, bool) if known_mask is None
                           else jnp.broadcast_to(jnp.asarray(known_mask, bool), shape))
         return jitted(params, rng, skel, text_tokens, text_mask, frame_mask, known_values,
-                      known_mask, jnp.asarray(scale, jnp.float32),
+                      known_mask, jnp.asarray(scale, jnp.float32), noise,
                       num_steps=int(num_steps or default_steps))
 
     sample.jitted = jitted  # for compile counting: sample.jitted._cache_size()

@@ -26,6 +26,7 @@ import argparse
 import dataclasses
 import json
 import math
+import re
 import zlib
 from pathlib import Path
 from typing import Callable, Sequence
@@ -91,6 +92,7 @@ class Rig:
       facing: the kind of facing pair the names give: "lateral", "body_axis" or "empty".
       height: rest height of the root above the ground.
       size: a characteristic length (leg length, body length) for speeds and amplitudes.
+      style: the naming style of the joint names (`NAME_STYLES`, or "builder").
     """
 
     family: str
@@ -99,6 +101,7 @@ class Rig:
     facing: str
     height: float
     size: float
+    style: str = "builder"
 
     def group(self, name: str) -> tuple[Limb, ...]:
         return self.groups.get(name, ())
@@ -408,11 +411,72 @@ FAMILY_BUILDERS: dict[str, Callable] = {
 FAMILIES = tuple(FAMILY_BUILDERS)
 
 
-def make_rig(family: str, rng: np.random.Generator) -> Rig:
-    """A random skeleton of `family` (proportions and chain lengths drawn from `rng`)."""
+# ============================================================================ naming styles
+# The joint-naming conventions of the real ecosystems. A rig is built with the builder's names
+# (side-marked as `LeftX`, `Bip01_L_X`, `L_X` or `X_L`), then re-spelled in one style, so a model
+# trained on the zoo meets the spellings users' rigs have; the standardiser maps them back.
+NAME_STYLES = ("mixamo", "max_biped", "truebones", "cmu", "blender", "unreal", "maya_hik", "unnamed")
+
+_SIDE_FORMS = (re.compile(r"^(?:mixamorig:)?(Left|Right)(.+)$"), re.compile(r"^Bip01_([LR])_(.+)$"),
+               re.compile(r"^([LR])_(.+)$"), re.compile(r"^(.+)_([LR])$"))
+
+
+def split_side(name: str) -> tuple[int, str]:
+    """A builder name -> (side, CamelCase part): 'Bip01_L_Thigh_2' -> (LEFT, 'Thigh_2')."""
+    name = name.removeprefix("mixamorig:")
+    for k, form in enumerate(_SIDE_FORMS):
+        m = form.match(name)
+        if m:
+            side, part = (m.group(2), m.group(1)) if k == 3 else (m.group(1), m.group(2))
+            return (LEFT if side[0] == "L" else RIGHT), part
+    return CENTRE, name
+
+
+def _snake_case(part: str) -> str:
+    """'UpperArm1_2' -> 'upper_arm_01_02' (Unreal / Blender spelling)."""
+    words = re.findall(r"[A-Z]+(?![a-z])|[A-Z]?[a-z]+|\d+", part)
+    return "_".join(w.zfill(2) if w.isdigit() else w.lower() for w in words)
+
+
+def style_name(style: str, side: int, part: str, index: int) -> str:
+    """One joint's name in `style` (index: the joint's BFS index, for unnamed rigs)."""
+    lr = {LEFT: "L", RIGHT: "R"}.get(side, "")
+    if style == "unnamed":  # Blender's default bone names
+        return "Bone" if index == 0 else f"Bone.{index:03d}"
+    if style in ("mixamo", "cmu", "maya_hik"):
+        prefix = {"mixamo": "mixamorig:", "cmu": "", "maya_hik": "Character1_"}[style]
+        return prefix + {LEFT: "Left", RIGHT: "Right"}.get(side, "") + part
+    if style == "max_biped":
+        return " ".join(["Bip01", lr, part.replace("_", " ")] if lr else ["Bip01", part.replace("_", " ")])
+    if style == "truebones":
+        return f"Bip01_{lr}_{part}" if lr else f"BN_{part}"
+    snake = _snake_case(part)
+    if style == "blender":
+        return f"{snake}.{lr}" if lr else snake
+    if style == "unreal":
+        return f"{snake}_{lr.lower()}" if lr else snake
+    raise ZooError(f"unknown naming style {style!r}; choose from {', '.join(NAME_STYLES)}")
+
+
+def restyle(rig: Rig, style: str) -> Rig:
+    """The same rig with every joint name spelled in `style` (topology and motion untouched)."""
+    raw = [style_name(style, *split_side(n), i) for i, n in enumerate(rig.skeleton.names)]
+    if len(set(raw)) != len(raw):  # never expected; a collision would make an ambiguous rig
+        raise ZooError(f"naming style {style!r} gives duplicate joint names on a {rig.family} rig")
+    return dataclasses.replace(rig, skeleton=dataclasses.replace(rig.skeleton, names=raw), style=style)
+
+
+def make_rig(family: str, rng: np.random.Generator, styles: Sequence[str] | None = None) -> Rig:
+    """A random skeleton of `family` (proportions and chain lengths drawn from `rng`).
+
+    styles: naming styles to draw from (None: keep the builder's names, as the zoo always did).
+    """
     if family not in FAMILY_BUILDERS:
         raise ZooError(f"unknown zoo family {family!r}; choose from {', '.join(FAMILIES)}")
-    return FAMILY_BUILDERS[family](rng)
+    rig = FAMILY_BUILDERS[family](rng)
+    if styles:
+        rig = restyle(rig, str(styles[int(rng.integers(len(styles)))]))
+    return rig
 
 
 # ============================================================================ motions
@@ -740,19 +804,25 @@ class MotionSpec:
 
 MOTIONS: dict[str, MotionSpec] = {
     "walk": MotionSpec(_walk, lambda i: ("{s} walks forward.", "{s} walks straight ahead.",
-                                         "{s} moves forward at a steady walking pace.")),
+                                         "{s} moves forward at a steady walking pace.",
+                                         "{s} is walking forward.", "{s} takes a few steps forward.")),
     "run": MotionSpec(_run, lambda i: ("{s} runs forward.", "{s} runs straight ahead quickly.",
-                                       "{s} moves forward at a running pace.")),
+                                       "{s} moves forward at a running pace.",
+                                       "{s} is running forward fast.", "{s} sprints ahead.")),
     "turn_left": MotionSpec(_turn(1), lambda i: ("{s} turns to the left.", "{s} turns toward its left.",
                                                  "{s} rotates its body to face left.")),
     "turn_right": MotionSpec(_turn(-1), lambda i: ("{s} turns to the right.", "{s} turns toward its right.",
                                                    "{s} rotates its body to face right.")),
     "jump": MotionSpec(_jump, lambda i: (
-        ("{s} jumps forward.", "{s} crouches and leaps forward.", "{s} springs forward and lands.")
+        ("{s} jumps forward.", "{s} crouches and leaps forward.", "{s} springs forward and lands.",
+         "{s} jumps.", "{s} leaps into the air.")
         if i.get("forward") else
-        ("{s} jumps up in place.", "{s} crouches down and springs upward.", "{s} hops straight up and lands."))),
+        ("{s} jumps up in place.", "{s} crouches down and springs upward.", "{s} hops straight up and lands.",
+         "{s} jumps.", "{s} leaps into the air."))),
     "stand_still": MotionSpec(_stand_still, lambda i: ("{s} stands still.", "{s} stays idle in place.",
-                                                       "{s} rests in place, breathing slowly.")),
+                                                       "{s} rests in place, breathing slowly.",
+                                                       "{s} stands in place without moving.",
+                                                       "{s} is standing idle.")),
     "lie_down": MotionSpec(_lie_down, lambda i: ("{s} lies down.", "{s} lowers itself to the ground and lies down.",
                                                  "{s} gets down and rests on the ground.")),
     "wave": MotionSpec(_wave, lambda i: (f"{{s}} waves with its {i['side']} hand.",
@@ -793,15 +863,16 @@ FAMILY_MOTIONS: dict[str, tuple[str, ...]] = {
 }
 
 SUBJECTS: dict[str, tuple[str, ...]] = {
-    "biped": ("A person", "A humanoid character", "A biped"),
-    "quadruped": ("A four-legged animal", "A quadruped", "A dog-like animal"),
-    "hexapod": ("An insect", "A six-legged insect", "A beetle-like bug"),
-    "spider": ("A spider", "An eight-legged spider", "A spider-like creature"),
-    "crab": ("A crab", "A crustacean", "A crab-like creature"),
-    "snake": ("A snake", "A serpent", "A legless reptile"),
-    "fish": ("A fish", "A swimming fish", "A fish-like creature"),
-    "bird": ("A bird", "A two-legged bird", "A feathered bird"),
-    "robot_arm": ("A robot arm", "A robotic arm", "An industrial arm"),
+    "biped": ("A person", "A humanoid character", "A biped", "A man", "A woman", "A character"),
+    "quadruped": ("A four-legged animal", "A quadruped", "A dog-like animal", "A dog", "A horse", "A cat",
+                  "A wolf"),
+    "hexapod": ("An insect", "A six-legged insect", "A beetle-like bug", "A beetle", "An ant"),
+    "spider": ("A spider", "An eight-legged spider", "A spider-like creature", "A tarantula"),
+    "crab": ("A crab", "A crustacean", "A crab-like creature", "A lobster"),
+    "snake": ("A snake", "A serpent", "A legless reptile", "A cobra"),
+    "fish": ("A fish", "A swimming fish", "A fish-like creature", "A shark", "A goldfish"),
+    "bird": ("A bird", "A two-legged bird", "A feathered bird", "A chicken", "A crow"),
+    "robot_arm": ("A robot arm", "A robotic arm", "An industrial arm", "A manipulator"),
     "desk_lamp": ("A desk lamp", "A lamp", "An articulated lamp"),
 }
 
@@ -831,8 +902,11 @@ def make_clip(rig: Rig, motion: str, rng: np.random.Generator, frames: int = 90)
     info = spec.fn(pose, rng, {"speed": float(rng.uniform(0.8, 1.25))}) or {}
     subjects = SUBJECTS[rig.family]
     start = int(rng.integers(len(subjects)))
-    captions = tuple(t.format(s=subjects[(start + k) % len(subjects)])
-                     for k, t in enumerate(spec.captions(info)))
+    templates = spec.captions(info)
+    # Subject paraphrases rotate over the templates, plus the bare verb phrase of the first one
+    # ("walks forward."), the way users often write a prompt.
+    captions = tuple(t.format(s=subjects[(start + k) % len(subjects)]) for k, t in enumerate(templates))
+    captions += (templates[0].replace("{s} ", ""),)
     return ZooClip(rig.family, motion, pose.animation(motion), captions, info)
 
 
@@ -859,7 +933,8 @@ class ZooSummary:
 
 
 def make_zoo(out_dir, families: Sequence[str] | None = None, clips_per_family: int = 8, frames: int = 90,
-             seed: int = 0, skeletons_per_family: int = 2, progress: bool = False) -> ZooSummary:
+             seed: int = 0, skeletons_per_family: int = 2, progress: bool = False,
+             name_styles: Sequence[str] | None = None) -> ZooSummary:
     """Writes the zoo as `<out>/<family>_<k>/<motion>_<i>.bvh` + `<out>/captions.json`.
 
     Args:
@@ -871,6 +946,8 @@ def make_zoo(out_dir, families: Sequence[str] | None = None, clips_per_family: i
       seed: the only source of randomness; the same seed gives byte-identical files.
       skeletons_per_family: number of skeleton variants `<family>_<k>` (proportions, chain lengths).
       progress: show a tqdm progress bar.
+      name_styles: naming styles drawn per skeleton variant (`NAME_STYLES`); None keeps the
+        builder's names.
     Returns:
       a `ZooSummary`.
     """
@@ -880,6 +957,9 @@ def make_zoo(out_dir, families: Sequence[str] | None = None, clips_per_family: i
             raise ZooError(f"unknown zoo family {f!r}; choose from {', '.join(FAMILIES)}")
     if clips_per_family < 1 or skeletons_per_family < 1:
         raise ZooError("clips_per_family and skeletons_per_family must be at least 1")
+    for style in name_styles or ():
+        if style not in NAME_STYLES:
+            raise ZooError(f"unknown naming style {style!r}; choose from {', '.join(NAME_STYLES)}")
     from unimate_jax.io.bvh import save_bvh
 
     out = Path(out_dir)
@@ -900,12 +980,13 @@ def make_zoo(out_dir, families: Sequence[str] | None = None, clips_per_family: i
     captions, rows = {}, []
     for family, k, i, motion in jobs:
         if (family, k) not in rigs:
-            rigs[(family, k)] = make_rig(family, _rng(seed, family, k))
+            rigs[(family, k)] = make_rig(family, _rng(seed, family, k), name_styles)
         clip = make_clip(rigs[(family, k)], motion, _rng(seed, family, k, i + 1), frames)
         rel = f"{family}_{k}/{motion}_{i}.bvh"
         save_bvh(out / rel, clip.animation)  # atomic: temp file + os.replace
         captions[rel] = list(clip.captions)
         rows.append({"path": rel, "family": family, "skeleton": f"{family}_{k}", "motion": motion,
+                     "style": rigs[(family, k)].style,
                      "frames": frames, "joints": clip.animation.num_joints, "captions": list(clip.captions)})
         if bar is not None:
             bar.update(1)
@@ -929,9 +1010,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--skeletons-per-family", type=int, default=2)
     parser.add_argument("--frames", type=int, default=90, help="frames per clip at 30 fps")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--name-styles", nargs="+", choices=NAME_STYLES, default=None,
+                        help="joint-naming styles drawn per skeleton (default: the builder's names)")
     args = parser.parse_args(argv)
     summary = make_zoo(args.out, args.families, args.clips_per_family, args.frames, args.seed,
-                       args.skeletons_per_family, progress=True)
+                       args.skeletons_per_family, progress=True, name_styles=args.name_styles)
     print(f"wrote {summary.num_clips} clips ({summary.num_frames} frames) of "
           f"{len(summary.families)} families to {summary.out_dir}")
     return 0

@@ -105,6 +105,14 @@ def _float(path: str) -> Callable:
     return handler
 
 
+def _frames(config, arg):
+    """frames=N: the model's clip length, and the training window with it (when there is one)."""
+    _int("model.num_frames")(config, arg)
+    if "data" in config:
+        config.data.num_frames = config.model.num_frames
+        config.data.zoo_frames = max(int(config.data.zoo_frames), config.model.num_frames)
+
+
 # token -> handler(config, value_after_equals_or_None). Plain tokens ignore the value.
 MODEL_VARIANTS: dict[str, Callable] = {
     "no_graph_bias": _set("model.use_graph_bias", False),
@@ -116,7 +124,7 @@ MODEL_VARIANTS: dict[str, Callable] = {
     "fused": _set("model.attention_impl", "fused"),
     "bf16": _set("model.dtype", "bfloat16"),
     "minilm": lambda c, a: (c.model.__setitem__("text_dim", 384), c.model.__setitem__("name_dim", 384)),
-    "frames": _int("model.num_frames"),
+    "frames": _frames,
     "blocks": _int("model.num_blocks"),
     "steps": _int("sampling.num_steps"),
     "cfg": _float("sampling.cfg_scale"),

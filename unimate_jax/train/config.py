@@ -72,6 +72,9 @@ def data_config(**overrides) -> ml_collections.ConfigDict:
     d.zoo_clips_per_family = 4
     d.zoo_frames = 90
     d.zoo_seed = 0
+    d.zoo_skeletons_per_family = 2
+    d.zoo_name_styles = ()          # () -> the builder's names; see data.zoo.NAME_STYLES
+    d.real_dirs = ()                # real BVH/glTF folders curated with the zoo ("assets:NAME")
     d.cache_dir = ""                # "" -> $UNIMATE_CACHE or ~/.cache/unimate
     d.update(overrides)
     return d

@@ -168,6 +168,8 @@ def train_and_evaluate(config, workdir, *, batches: Iterator | None = None,
     text = task.text_interface(config) if batches is None else None  # width check first
     dataset = task.open_dataset(config) if batches is None else None
     run = setup(config, mesh, stats=getattr(dataset, "stats", None), process_count=nproc)
+    if pid == 0 and dataset is not None:
+        _save_run_files(workdir, config, dataset.stats)
 
     ckpt = Checkpointer(workdir, max_to_keep=int(config.train.max_to_keep),
                         async_save=bool(config.train.async_checkpoint))
@@ -199,6 +201,16 @@ def train_and_evaluate(config, workdir, *, batches: Iterator | None = None,
         if writer is not None:
             writer.close()
         ckpt.close()
+
+
+def _save_run_files(workdir: pathlib.Path, config, stats) -> None:
+    """`config.json` + `stats.json` beside the checkpoints, so a workdir is a complete model
+    (`unimate export`, `Animator.load(workdir)`) without the config file or the dataset."""
+    from unimate_jax.fileio import atomic_write_text
+
+    workdir.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(workdir / "config.json", config.to_json_best_effort(indent=1, sort_keys=True) + "\n")
+    stats.save(workdir / "stats.json")
 
 
 def _run_steps(config, run: Setup, state, batches, start: int, steps: int, ckpt, writer):

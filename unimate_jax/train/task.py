@@ -21,6 +21,7 @@ from unimate_jax.errors import UnimateError
 # Keys of `config.data` that are the loader's own settings (see data.loader.default_config);
 # batch size, joint buckets and descriptor sizes come from `train` / `model` instead.
 _FROM_MODEL = ("m", "max_hops", "max_depth", "joint_buckets")
+ASSETS = pathlib.Path(__file__).resolve().parents[1] / "assets"
 
 
 class DataSetupError(UnimateError):
@@ -57,10 +58,36 @@ def model_and_loss(config):
     return model, init_params, make_loss
 
 
+def real_clip_dirs(config) -> list[pathlib.Path]:
+    """`data.real_dirs` as paths; "assets:NAME" is a folder bundled in `unimate_jax/assets`."""
+    out = []
+    for entry in config.data.get("real_dirs", ()):
+        entry = str(entry)
+        path = (ASSETS / entry[len("assets:"):] if entry.startswith("assets:")
+                else pathlib.Path(entry).expanduser())
+        if not path.is_dir():
+            raise DataSetupError(f"data.real_dirs entry {entry!r}: {path} is not a folder")
+        out.append(path)
+    return out
+
+
 def _zoo_key(config) -> str:
     d = config.data
     spec = {"families": list(d.zoo_families), "clips_per_family": int(d.zoo_clips_per_family),
             "frames": int(d.zoo_frames), "seed": int(d.zoo_seed), "format": 1}
+    # Keys added later enter the hash only when set, so existing caches keep their names.
+    if int(d.get("zoo_skeletons_per_family", 2)) != 2:
+        spec["skeletons_per_family"] = int(d.zoo_skeletons_per_family)
+    if d.get("zoo_name_styles"):
+        spec["name_styles"] = list(d.zoo_name_styles)
+    real = real_clip_dirs(config)
+    if real:  # the content of the real clips, not just their folder names
+        h = hashlib.sha256()
+        for folder in real:
+            for f in sorted(folder.rglob("*")):
+                if f.is_file():
+                    h.update(f.relative_to(folder).as_posix().encode() + f.read_bytes())
+        spec["real"] = h.hexdigest()[:16]
     return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:12]
 
 
@@ -79,7 +106,7 @@ def _file_lock(path: pathlib.Path):
 
 
 def zoo_dataset_dir(config) -> pathlib.Path:
-    """Shards of the procedural zoo for `config.data.zoo_*`, built once into the cache.
+    """Shards of the procedural zoo for `config.data.zoo_*` (+ `data.real_dirs`), built once.
 
     Layout: `<cache>/zoo-<hash>/bvh/` (make_zoo output) and `<cache>/zoo-<hash>/shards/`
     (curation output; complete when its manifest.json exists).
@@ -97,8 +124,14 @@ def zoo_dataset_dir(config) -> pathlib.Path:
                   file=sys.stderr, flush=True)
             zoo.make_zoo(root / "bvh", families=tuple(d.zoo_families) or None,
                          clips_per_family=int(d.zoo_clips_per_family), frames=int(d.zoo_frames),
-                         seed=int(d.zoo_seed))
-            curation.preprocess([root / "bvh"], shards, curation.default_config())
+                         seed=int(d.zoo_seed),
+                         skeletons_per_family=int(d.get("zoo_skeletons_per_family", 2)),
+                         name_styles=tuple(d.get("zoo_name_styles", ())) or None,
+                         progress=True)
+            # Feature statistics are computed over exactly these training clips: held-out
+            # families are simply not generated, so no evaluation clip enters them.
+            curation.preprocess([root / "bvh", *real_clip_dirs(config)], shards,
+                                curation.default_config(), progress=True)
     return shards
 
 

@@ -1,0 +1,306 @@
+"""Rig + prompt -> animation: the one inference path that every generating command uses.
+
+    asset -> standardised names -> facing pair -> canonical rig (y up, unit diameter, rest facing
+    +z; `motion.canonicalize`, the function training uses) -> descriptors (cached) -> text
+    embeddings (disk cache) -> ONE jitted CFG sampler call per (joint bucket, frames) group
+    (prompts x samples x rigs batched, CFG halves in the same forward) -> de-normalise -> decode
+    -> back to the asset's own frame (`Canonical.to_source`, the asset's own skeleton).
+
+Determinism: clip k of a request starts from noise drawn by numpy from (seed, k) on the clip's
+real joints only, so a clip does not depend on what else shares its batch or on its padding.
+
+    from unimate_jax.animate import Animator
+    animator = Animator.load()                                # the bundled default model
+    clips = animator.animate("rig.glb", ["a dog walks forward"], samples=2)
+"""
+from __future__ import annotations
+
+import dataclasses
+import os
+import pathlib
+import time
+from typing import Sequence
+
+import numpy as np
+
+from unimate_jax.errors import UnimateError
+
+
+class AnimateError(UnimateError, ValueError):
+    """A request the model cannot serve: bad prompt, too many joints, impossible frame count."""
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Rig:
+    """A rig prepared for sampling (everything host-side that does not depend on the prompt).
+
+    Attributes:
+      skeleton: the asset's own skeleton (source frame, units, raw names, BFS order).
+      standard_names: (J,) standardised joint names.
+      facing: the `names.FacingPair` used for canonicalisation.
+      canonical: `motion.Canonical` of the rest pose (its transform maps outputs back).
+      descriptors: `skeleton.Descriptors` of the canonical skeleton.
+      name_embeddings: (J, Dn) float32 text embeddings of the standardised names.
+      bucket: padded joint count.
+      asset: the `io.RiggedAsset` it came from (None for a bare skeleton).
+    """
+
+    skeleton: object
+    standard_names: tuple
+    facing: object
+    canonical: object
+    descriptors: object
+    name_embeddings: np.ndarray
+    bucket: int
+    asset: object = None
+
+    @property
+    def num_joints(self) -> int:
+        return self.skeleton.num_joints
+
+    @property
+    def canonical_skeleton(self):
+        return self.canonical.animation.skeleton
+
+
+@dataclasses.dataclass(frozen=True)
+class Request:
+    """One clip to generate: a rig, a prompt, a seed, the sample index and the frame count."""
+
+    rig: Rig
+    prompt: str
+    seed: int = 0
+    sample: int = 0
+    frames: int = 60
+
+
+def enable_compilation_cache(directory=None) -> str | None:
+    """JAX's persistent compilation cache under `<cache>/xla` (`$UNIMATE_CACHE` or
+    ~/.cache/unimate), so a second process skips compiling; `$JAX_COMPILATION_CACHE_DIR` wins."""
+    import jax
+
+    if os.environ.get("JAX_COMPILATION_CACHE_DIR"):
+        return os.environ["JAX_COMPILATION_CACHE_DIR"]
+    root = pathlib.Path(directory or os.environ.get("UNIMATE_CACHE") or "~/.cache/unimate").expanduser()
+    path = str(root / "xla")
+    jax.config.update("jax_compilation_cache_dir", path)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
+    return path
+
+
+def clip_noise(seed: int, sample: int, frames: int, joints: int, bucket: int) -> np.ndarray:
+    """(T, bucket, 12) float32 x0 of one clip: N(0, 1) on its real joints, zero on padding."""
+    out = np.zeros((frames, bucket, 12), np.float32)
+    rng = np.random.default_rng([int(seed) & 0xFFFFFFFF, int(sample), 0xA417])
+    out[:, :joints] = rng.standard_normal((frames, joints, 12), dtype=np.float32)
+    return out
+
+
+class Animator:
+    """A loaded model + its jitted sampler; `animate` turns rigs and prompts into clips.
+
+    Attributes:
+      model_file: the `model_file.ModelFile` (EMA params, stats, config).
+      timings: seconds per stage of the last call (rig, text, compile, sample, decode).
+    """
+
+    def __init__(self, model_file, *, compilation_cache: bool = True):
+        import jax
+
+        from unimate_jax.model.tadit import TADiT
+        from unimate_jax.sampling import make_sampler
+
+        if compilation_cache:
+            enable_compilation_cache(model_file.config.data.get("cache_dir") or None)
+        self.model_file = model_file
+        self.config = model_file.config
+        self.stats = model_file.stats
+        self.model = TADiT(self.config.model)
+        self.params = jax.device_put(model_file.params)
+        self._sample = make_sampler(self.model, self.config)
+        self._compiled: dict = {}
+        self._text = None
+        self.timings: dict[str, float] = {}
+
+    @classmethod
+    def load(cls, checkpoint=None, **kw) -> "Animator":
+        """None: the bundled default model; a directory: an Orbax training workdir (its EMA
+        params, config.json and stats.json); a file: a model file written by `unimate export`."""
+        from unimate_jax import model_file
+
+        return cls(model_file.resolve(checkpoint), **kw)
+
+    # ------------------------------------------------------------------ host-side preparation
+    @property
+    def text(self):
+        """The frozen text encoder behind a disk cache (built on first use: it loads weights)."""
+        if self._text is None:
+            from unimate_jax.text import EmbeddingCache, TextEncoder
+            from unimate_jax.train.task import cache_root
+
+            name = self.config.data.text_encoder
+            encoder = TextEncoder.from_pretrained(name)
+            if encoder.dim != self.config.model.text_dim:
+                raise AnimateError(f"text encoder {name!r} has width {encoder.dim}, the model "
+                                   f"expects {self.config.model.text_dim}")
+            self._text = EmbeddingCache(cache_root(self.config) / "text" / encoder.id.replace("/", "_"),
+                                        encoder)
+        return self._text
+
+    @property
+    def max_joints(self) -> int:
+        return int(max(self.config.model.joint_buckets))
+
+    def prepare(self, asset, up_axis: str = "y") -> Rig:
+        """A `Rig` from a path (.bvh/.glb/.gltf/.fbx), an `io.RiggedAsset`, an `Animation` or a
+        `Skeleton` (source frame)."""
+        from unimate_jax import io, motion, names
+        from unimate_jax.animation import Animation
+        from unimate_jax.model.batch import joint_bucket
+        from unimate_jax.skeleton import Skeleton, descriptors
+
+        if isinstance(asset, (str, os.PathLike)):
+            asset = io.load(asset)
+        skel = asset if isinstance(asset, Skeleton) else asset.skeleton
+        j = skel.num_joints
+        if j > self.max_joints:
+            raise AnimateError(f"the rig has {j} joints; this model supports at most "
+                               f"{self.max_joints} (model.joint_buckets)")
+        if j < 2:
+            raise AnimateError("the rig has a single joint; nothing to animate")
+        std = tuple(names.standardize(skel.names))
+        pair = names.facing_pair(std, skel.names)
+        identity = np.zeros((1, j, 4))
+        identity[..., 0] = 1.0
+        rest = Animation(skel, identity, skel.offsets[:1].copy(), 30.0)
+        can = motion.canonicalize(rest, pair, up_axis=up_axis)
+        desc = descriptors(can.animation.skeleton, int(self.config.model.m), std)
+        emb = np.asarray(self.text.embed(list(std)), np.float32)
+        bucket = joint_bucket(j, tuple(self.config.model.joint_buckets))
+        return Rig(skel, std, pair, can, desc, emb, bucket,
+                   asset if not isinstance(asset, (Skeleton, Animation)) else None)
+
+    def _check_prompt(self, prompt) -> str:
+        if not isinstance(prompt, str) or not prompt.strip():
+            raise AnimateError(f"empty prompt {prompt!r}: describe the motion, e.g. 'walks forward'")
+        limit = int(self.config.data.get("text_length", 32))
+        n = len(self.text.encoder.token_ids([prompt])[0])
+        if n > limit:
+            raise AnimateError(f"the prompt has {n} tokens; the model reads at most {limit} "
+                               f"(shorten it): {prompt[:60]!r}...")
+        return prompt.strip()
+
+    def _frames(self, frames) -> int:
+        t = int(self.config.model.num_frames if frames is None else frames)
+        most = 4 * int(self.config.model.num_frames)
+        if not 2 <= t <= most:
+            raise AnimateError(f"frames must be in [2, {most}] for this model "
+                               f"(trained on {self.config.model.num_frames}), got {t}")
+        return t
+
+    # ------------------------------------------------------------------ sampling
+    def generate(self, requests: Sequence[Request], *, steps: int | None = None,
+                 cfg: float | None = None, batch_size: int | None = None) -> list:
+        """Clips (source-frame `Animation`s, in request order) for `requests`.
+
+        Requests are grouped by (joint bucket, frames); each group runs as ONE sampler call of
+        batch `len(group)` (or chunks of `batch_size`, the last one padded by repetition so that
+        every chunk shares one compiled sampler).
+        """
+        from unimate_jax.data.loader import _fit_text
+        from unimate_jax.model.batch import build_skeleton_batch
+
+        mc = self.config.model
+        steps = int(steps or self.config.sampling.num_steps)
+        if steps < 1:
+            raise AnimateError(f"steps must be >= 1, got {steps}")
+        cfg = float(self.config.sampling.cfg_scale if cfg is None else cfg)
+        if not np.isfinite(cfg):
+            raise AnimateError(f"cfg must be a finite number, got {cfg}")
+        timings = dict(text=0.0, compile=0.0, sample=0.0, decode=0.0)
+        t0 = time.perf_counter()
+        prompts = {r.prompt: self._check_prompt(r.prompt) for r in requests}
+        tokens, tmask = self.text.encode_tokens(list(dict.fromkeys(prompts.values())))
+        tokens, tmask = _fit_text(np.asarray(tokens, np.float32), np.asarray(tmask, bool),
+                                  int(self.config.data.get("text_length", 32)))
+        row_of = {p: i for i, p in enumerate(dict.fromkeys(prompts.values()))}
+        timings["text"] = time.perf_counter() - t0
+
+        groups: dict[tuple, list[int]] = {}
+        for i, r in enumerate(requests):
+            groups.setdefault((r.rig.bucket, self._frames(r.frames)), []).append(i)
+        out: list = [None] * len(requests)
+        for (bucket, t), members in groups.items():
+            size = batch_size or len(members)
+            for start in range(0, len(members), size):
+                chunk = members[start:start + size]
+                rows = chunk + [chunk[-1]] * (size - len(chunk))  # pad: one compiled shape
+                reqs = [requests[i] for i in rows]
+                skel = build_skeleton_batch([r.rig.descriptors for r in reqs],
+                                            [r.rig.name_embeddings for r in reqs], bucket,
+                                            max_hops=int(mc.max_hops), max_depth=int(mc.max_depth))
+                k = [row_of[prompts[r.prompt]] for r in reqs]
+                noise = np.stack([clip_noise(r.seed, r.sample, t, r.rig.num_joints, bucket) for r in reqs])
+                args = (skel, tokens[k], tmask[k], np.ones((len(reqs), t), bool), noise)
+                x = self._run(args, steps, cfg, timings)
+                t1 = time.perf_counter()
+                for n, i in enumerate(chunk):
+                    out[i] = self._decode(x[n], requests[i])
+                timings["decode"] += time.perf_counter() - t1
+        self.timings = timings
+        return out
+
+    def _run(self, args, steps: int, cfg: float, timings: dict) -> np.ndarray:
+        import jax
+        import jax.numpy as jnp
+
+        skel, tokens, tmask, fmask, noise = args
+        call = (self.params, jax.random.key(0), skel, tokens, tmask, fmask, None, None,
+                jnp.asarray(cfg, jnp.float32), noise)
+        key = (noise.shape, tokens.shape, steps)
+        t0 = time.perf_counter()
+        if key not in self._compiled:
+            self._compiled[key] = self._sample.jitted.lower(*call, num_steps=steps).compile()
+        t1 = time.perf_counter()
+        x = np.asarray(self._compiled[key](*call))
+        timings["compile"] += t1 - t0
+        timings["sample"] += time.perf_counter() - t1
+        return x
+
+    def _decode(self, x: np.ndarray, request: Request):
+        from unimate_jax import motion
+
+        rig = request.rig
+        feats = self.stats.denormalize(x[:, : rig.num_joints].astype(np.float64))
+        if not np.all(np.isfinite(feats)):
+            raise AnimateError("the model produced non-finite values (damaged checkpoint?)")
+        anim = motion.decode(feats, rig.canonical_skeleton, fps=30.0,
+                             name=request.prompt[:64])
+        return rig.canonical.to_source(anim, skeleton=rig.skeleton)
+
+    def animate(self, asset, prompts, *, frames=None, seed: int = 0, steps=None, cfg=None,
+                samples: int = 1) -> list:
+        """`samples` clips per prompt on one rig, prompt-major: [p0 s0, p0 s1, ..., p1 s0, ...].
+
+        Args:
+          asset: a path, `io.RiggedAsset`, `Animation` or `Skeleton` (or a prepared `Rig`).
+          prompts: a string or a list of strings.
+          frames: clip length (default: the model's, 60 at 30 fps).
+          seed: base seed; sample k of every prompt uses noise drawn from (seed, k).
+          steps, cfg: Euler steps and CFG scale (default: config.sampling).
+        Returns:
+          `Animation`s in the asset's own frame: its axes, units, rest pose, joint order and
+          raw names, at 30 fps.
+        """
+        if samples < 1:
+            raise AnimateError(f"samples must be >= 1, got {samples}")
+        t0 = time.perf_counter()
+        rig = asset if isinstance(asset, Rig) else self.prepare(asset)
+        rig_time = time.perf_counter() - t0
+        prompts = [prompts] if isinstance(prompts, str) else list(prompts)
+        if not prompts:
+            raise AnimateError("no prompt given")
+        reqs = [Request(rig, p, seed, k, self._frames(frames)) for p in prompts for k in range(samples)]
+        clips = self.generate(reqs, steps=steps, cfg=cfg)
+        self.timings = {"rig": rig_time, **self.timings}
+        return clips
