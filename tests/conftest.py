@@ -6,7 +6,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-CHICKEN_DIR = Path(__file__).resolve().parents[1].parent / "shared/data/truebones_chicken"
+ROOT = Path(__file__).resolve().parents[1]
+CHICKEN_DIR = ROOT.parent / "shared/data/truebones_chicken"
+# Bundled with the package (no ../shared needed): a real BVH rig and a skinned GLB rig.
+CHICKEN_BVH = ROOT / "unimate_jax" / "assets" / "truebones_chicken" / "Chicken_Walk.bvh"
+DEMO_GLB = ROOT / "unimate_jax" / "assets" / "demo_quadruped.glb"
 
 
 @pytest.fixture(scope="session")
@@ -48,3 +52,36 @@ def make_random_animation(seed: int, num_joints: int = 8, num_frames: int = 5, *
 def random_animation():
     """Factory fixture: `random_animation(seed, num_joints=8, num_frames=5, translations=False)`."""
     return make_random_animation
+
+
+def make_tiny_model_file(path, frames: int = 8):
+    """A model file of configs/tiny.py with random weights and stats of the bundled chicken clip."""
+    import jax
+
+    from unimate_jax import io, model_file, motion
+    from unimate_jax.config_loading import load_config
+    from unimate_jax.model.tadit import TADiT, init_params
+    from unimate_jax.model.toy import perturb_zero_params
+    from unimate_jax.train.checkpoint import fingerprint
+
+    config = load_config(str(ROOT / f"configs/tiny.py:frames={frames}"))
+    params = init_params(TADiT(config.model), jax.random.key(1))
+    # Random weights give ~zero velocity at init (AdaLN-Zero); a small perturbation makes the
+    # output depend on the text, the noise and the rig, as a trained model's does.
+    params = perturb_zero_params(params, seed=2)
+    stats = motion.FeatureStats.compute([motion.encode(io.load_bvh(CHICKEN_BVH))])
+    model_file.save(path, params, stats, config, fingerprint(config.model, params), step=0,
+                    source="tiny random")
+    return path
+
+
+@pytest.fixture(scope="session")
+def tiny_model(tmp_path_factory):
+    return make_tiny_model_file(tmp_path_factory.mktemp("model") / "tiny.npz")
+
+
+@pytest.fixture(scope="session")
+def animator(tiny_model):
+    from unimate_jax.animate import Animator
+
+    return Animator.load(tiny_model)

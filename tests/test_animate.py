@@ -4,46 +4,12 @@ Quality of the shipped model is tested in test_default_model.py.
 """
 from __future__ import annotations
 
-import pathlib
-
 import numpy as np
 import pytest
 
 from unimate_jax.animate import AnimateError, Animator, Request, clip_noise
 
-ROOT = pathlib.Path(__file__).resolve().parents[1]
-CHICKEN = ROOT / "unimate_jax" / "assets" / "truebones_chicken" / "Chicken_Walk.bvh"
-
-
-def make_tiny_model_file(path, frames: int = 8):
-    """A model file of configs/tiny.py with random weights and stats of the bundled chicken clip."""
-    import jax
-
-    from unimate_jax import io, model_file, motion
-    from unimate_jax.config_loading import load_config
-    from unimate_jax.model.tadit import TADiT, init_params
-    from unimate_jax.train.checkpoint import fingerprint
-
-    config = load_config(str(ROOT / f"configs/tiny.py:frames={frames}"))
-    params = init_params(TADiT(config.model), jax.random.key(1))
-    # Random weights give ~zero velocity at init (AdaLN-Zero); a small perturbation makes the
-    # output depend on the text, the noise and the rig, as a trained model's does.
-    from unimate_jax.model.toy import perturb_zero_params
-    params = perturb_zero_params(params, seed=2)
-    stats = motion.FeatureStats.compute([motion.encode(io.load_bvh(CHICKEN))])
-    model_file.save(path, params, stats, config, fingerprint(config.model, params), step=0,
-                    source="tiny random")
-    return path
-
-
-@pytest.fixture(scope="session")
-def tiny_model(tmp_path_factory):
-    return make_tiny_model_file(tmp_path_factory.mktemp("model") / "tiny.npz")
-
-
-@pytest.fixture(scope="session")
-def animator(tiny_model):
-    return Animator.load(tiny_model)
+from conftest import CHICKEN_BVH as CHICKEN
 
 
 # ----------------------------------------------------------------------------- model file

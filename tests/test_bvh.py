@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import os
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,6 +15,8 @@ from unimate_jax.io.bvh import EULER_ORDERS, load_bvh, save_bvh
 from unimate_jax.io.errors import BVHError, FormatError
 
 CLIPS = ["Chicken_EggLaying", "Chicken_IdlePecking", "Chicken_TPOSE", "Chicken_Walk"]
+# The packaged copy: runs without ../shared/data.
+ASSET_WALK = Path(__file__).resolve().parents[1] / "unimate_jax/assets/truebones_chicken/Chicken_Walk.bvh"
 
 
 def _rel_err(a, b):
@@ -286,3 +289,167 @@ def test_save_writes_requested_channels(tmp_path, random_animation):
     assert chans[0] == ["6", "Xposition", "Yposition", "Zposition", "Yrotation", "Zrotation", "Xrotation"]
     assert all(c == ["3", "Yrotation", "Zrotation", "Xrotation"] for c in chans[1:])
     assert os.linesep not in text or os.linesep == "\n"
+
+
+# ----------------------------------------------------------------------------- layouts
+# Written in save_bvh's own format (tabs, %.9g numbers), so a layout-preserving rewrite must give
+# this HIERARCHY text back byte for byte. Root XYZ positions + ZYX rotations; a joint with six
+# channels, rotations first; a joint with rotation order XZY; a CHANNELS 0 joint; permuted
+# position axes; End Sites; DFS order (pelvis, spine, head, tail, leg) differs from BFS.
+MIXED_HIERARCHY = """HIERARCHY
+ROOT pelvis
+{
+\tOFFSET 0.5 10 -2
+\tCHANNELS 6 Xposition Yposition Zposition Zrotation Yrotation Xrotation
+\tJOINT spine
+\t{
+\t\tOFFSET 0 3 0.25
+\t\tCHANNELS 6 Zrotation Xrotation Yrotation Xposition Yposition Zposition
+\t\tJOINT head
+\t\t{
+\t\t\tOFFSET 0 2 0
+\t\t\tCHANNELS 3 Xrotation Zrotation Yrotation
+\t\t\tEnd Site
+\t\t\t{
+\t\t\t\tOFFSET 0 1.5 0
+\t\t\t}
+\t\t}
+\t}
+\tJOINT tail
+\t{
+\t\tOFFSET 0 -1 -2.125
+\t\tCHANNELS 0
+\t\tEnd Site
+\t\t{
+\t\t\tOFFSET 0 0 -1
+\t\t}
+\t}
+\tJOINT left leg
+\t{
+\t\tOFFSET 1 -3 0
+\t\tCHANNELS 6 Yposition Xposition Zposition Yrotation Xrotation Zrotation
+\t}
+}
+"""
+
+
+def _mixed_text(frames=5, seed=0):
+    """MIXED_HIERARCHY with random motion (Euler angles inside quat_to_euler's ranges)."""
+    rng = np.random.default_rng(seed)
+    n_chan = 6 + 6 + 3 + 0 + 6
+    values = rng.uniform(-170, 170, size=(frames, n_chan))
+    values[:, [4, 7, 13, 19]] = rng.uniform(-80, 80, size=(frames, 4))  # middle Euler angles
+    pos = [0, 1, 2, 9, 10, 11, 15, 16, 17]
+    values[:, pos] = rng.normal(size=(frames, 9)) * 5
+    body = "\n".join(" ".join(f"{v:.9g}" for v in row) for row in values)
+    return MIXED_HIERARCHY + f"MOTION\nFrames: {frames}\nFrame Time: 0.04\n{body}\n", values
+
+
+def _motion_values(path):
+    lines = path.read_text().split("MOTION\n")[1].splitlines()[2:]
+    return np.array([ln.split() for ln in lines], float)
+
+
+def test_read_layout(tmp_path):
+    from unimate_jax.io.bvh import read_layout
+
+    path = _write(tmp_path, _mixed_text()[0])
+    layout = read_layout(path)
+    assert layout.names == load_bvh(path).skeleton.names == ("pelvis", "spine", "tail", "left leg", "head")
+    assert layout.parents == (0, 0, 0, 0, 1)
+    assert layout.channels[0] == ("Xposition", "Yposition", "Zposition",
+                                  "Zrotation", "Yrotation", "Xrotation")
+    assert layout.channels[2] == ()
+    assert [layout.rotation_order(j) for j in range(5)] == ["ZYX", "ZXY", None, "YXZ", "XZY"]
+    assert [layout.has_position(j) for j in range(5)] == [True, True, False, True, False]
+    assert layout.indent == "\t"
+    assert read_layout(_write(tmp_path, SMALL, "small.bvh")).indent == "  "
+
+
+def test_layout_round_trip_is_exact(tmp_path):
+    from unimate_jax.io.bvh import read_layout
+
+    text, values = _mixed_text()
+    src = _write(tmp_path, text)
+    a = load_bvh(src)
+    save_bvh(tmp_path / "out.bvh", a, layout=read_layout(src))
+    out = (tmp_path / "out.bvh").read_text()
+    assert out.split("MOTION\n")[0] == MIXED_HIERARCHY
+    assert out.split("MOTION\n")[1].splitlines()[:2] == ["Frames: 5", "Frame Time: 0.04"]
+    np.testing.assert_allclose(_motion_values(tmp_path / "out.bvh"), values, rtol=0, atol=1e-6)
+    b = load_bvh(tmp_path / "out.bvh")
+    assert _rel_err(kinematics.world_positions(a), kinematics.world_positions(b)) < 1e-9
+    np.testing.assert_allclose(np.abs(np.sum(a.rotations * b.rotations, -1)), 1.0, atol=1e-12)
+
+
+def test_layout_round_trip_of_a_real_clip(tmp_path):
+    from unimate_jax.io.bvh import read_layout
+
+    src = ASSET_WALK
+    a = load_bvh(src)
+    layout = read_layout(src)
+    assert all(len(c) == 6 for c in layout.channels) and layout.indent == "  "
+    save_bvh(tmp_path / "out.bvh", a, layout=layout)
+    head_in = src.read_text().split("MOTION")[0].splitlines()
+    head_out = (tmp_path / "out.bvh").read_text().split("MOTION")[0].splitlines()
+    assert len(head_in) == len(head_out)
+    for x, y in zip(head_in, head_out):  # same lines, indentation and words; numbers equal as floats
+        x = x.rstrip()
+        assert x[:len(x) - len(x.lstrip())] == y[:len(y) - len(y.lstrip())], (x, y)
+        tx, ty = x.split(), y.split()
+        assert len(tx) == len(ty) and tx[:1] == ty[:1], (x, y)
+        for u, v in zip(tx, ty):
+            try:
+                assert float(u) == float(v), (x, y)
+            except ValueError:
+                assert u == v, (x, y)
+    np.testing.assert_allclose(_motion_values(tmp_path / "out.bvh"), _motion_values(src), rtol=0, atol=1e-6)
+    b = load_bvh(tmp_path / "out.bvh")
+    assert b.skeleton.end_sites == a.skeleton.end_sites and b.skeleton.names == a.skeleton.names
+    np.testing.assert_allclose(b.local_translations, a.local_translations, atol=1e-9)
+
+
+def test_layout_with_new_motion(tmp_path):
+    from unimate_jax.io.bvh import read_layout
+
+    layout = read_layout(ASSET_WALK)
+    skel = load_bvh(ASSET_WALK).skeleton
+    rng = np.random.default_rng(7)
+    q = rng.normal(size=(3, skel.num_joints, 4))
+    q /= np.linalg.norm(q, axis=-1, keepdims=True)
+    from unimate_jax.animation import Animation
+
+    a = Animation(skel, q, rng.normal(size=(3, 3)), fps=30.0)  # no local translations: rest offsets
+    save_bvh(tmp_path / "new.bvh", a, layout=layout)
+    assert read_layout(tmp_path / "new.bvh") == layout
+    b = load_bvh(tmp_path / "new.bvh")
+    np.testing.assert_allclose(np.abs(np.sum(a.rotations * b.rotations, -1)), 1.0, atol=1e-9)
+    np.testing.assert_allclose(b.root_positions, a.root_positions, atol=1e-8)
+    np.testing.assert_allclose(b.translations()[:, 1:], a.translations()[:, 1:], atol=1e-8)
+    assert _rel_err(kinematics.world_positions(a), kinematics.world_positions(b)) < 1e-8
+
+
+def test_layout_drops_motion_without_channels_with_a_warning(tmp_path):
+    from unimate_jax.io.bvh import read_layout
+
+    src = _write(tmp_path, _mixed_text()[0])
+    a = load_bvh(src)
+    q = a.rotations.copy()
+    q[:, 2] = [np.cos(0.2), np.sin(0.2), 0, 0]  # rotate 'tail' (CHANNELS 0)
+    with pytest.warns(UserWarning, match=r"no channels for 1 motion part\(s\).*'tail' rotation"):
+        save_bvh(tmp_path / "o.bvh", a.replace(rotations=q), layout=read_layout(src))
+    assert (tmp_path / "o.bvh").read_text().split("MOTION\n")[0] == MIXED_HIERARCHY
+
+
+def test_layout_errors(tmp_path):
+    from unimate_jax.io.bvh import BVHLayout, read_layout
+
+    layout = read_layout(_write(tmp_path, _mixed_text()[0]))
+    small = load_bvh(_write(tmp_path, SMALL, "small.bvh"))
+    with pytest.raises(BVHError, match="the layout's skeleton"):
+        save_bvh(tmp_path / "o.bvh", small, layout=layout)
+    assert not (tmp_path / "o.bvh").exists()
+    with pytest.raises(BVHError, match="rotation channels 'XXY'"):
+        BVHLayout(("a",), (0,), (("Xrotation", "Xrotation", "Yrotation"),))
+    with pytest.raises(BVHError, match="unknown channel 'Wrotation'"):
+        BVHLayout(("a",), (0,), (("Wrotation",),))

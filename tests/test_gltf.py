@@ -414,8 +414,9 @@ def test_dispatch(chicken_dir, asset_path, tmp_path):
     assert isinstance(uio.load(asset_path), RiggedAsset)
     bvh = uio.load(chicken_dir / "Chicken_TPOSE.bvh")
     assert bvh.skeleton.num_joints == 41 and bvh.faces.shape == (0, 3)
-    with pytest.raises(FormatError, match="unsupported file type '.fbx'"):
-        uio.load(tmp_path / "rig.fbx")
+    with pytest.raises(FormatError, match="unsupported file type '.obj'"):
+        uio.load(tmp_path / "rig.obj")
+    assert ".fbx" in uio.SUFFIXES  # converted by assimp: tests/test_fbx.py
 
 
 # ----------------------------------------------------------------------------- errors
@@ -545,3 +546,307 @@ def test_wrong_json_types_give_one_line_error(tmp_path):
     with pytest.raises(GLTFError) as info:
         load_gltf(bad)
     assert str(info.value).startswith(f"{bad}: ") and "\n" not in str(info.value)
+
+
+# ----------------------------------------------------------------------------- add_animation
+def _png() -> bytes:
+    """A valid 1x1 RGB PNG (stands in for a texture; nothing decodes it)."""
+    import struct
+    import zlib
+
+    def chunk(kind, data):
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", 1, 1, 8, 2, 0, 0, 0))
+            + chunk(b"IDAT", zlib.compress(b"\x00\xff\x80\x00")) + chunk(b"IEND", b""))
+
+
+def _decorate(b):
+    """Material + texture + sampler + embedded image + an extension + extras on the test rig."""
+    g = b.gltf
+    png = _png()
+    b.blob += b"\0" * (-len(b.blob) % 4)
+    g.bufferViews.append(pygltflib.BufferView(buffer=0, byteOffset=len(b.blob), byteLength=len(png)))
+    b.blob += png
+    g.images = [pygltflib.Image(name="skin_tex", bufferView=len(g.bufferViews) - 1, mimeType="image/png")]
+    g.samplers = [pygltflib.Sampler(magFilter=9729, minFilter=9987, wrapS=33648)]
+    g.textures = [pygltflib.Texture(sampler=0, source=0)]
+    g.materials = [pygltflib.Material(
+        name="skin", emissiveFactor=[1.0, 0.5, 0.0],
+        pbrMetallicRoughness=pygltflib.PbrMetallicRoughness(
+            baseColorTexture=pygltflib.TextureInfo(index=0), metallicFactor=0.1),
+        extensions={"KHR_materials_emissive_strength": {"emissiveStrength": 2.0}})]
+    g.extensionsUsed = ["KHR_materials_emissive_strength"]
+    for m in g.meshes:
+        m.primitives[0].material = 0
+    g.nodes[0].extras = {"rig": "test"}
+
+
+def _glb_parts(path):
+    """(JSON dict, BIN bytes) of a GLB, read independently of the library."""
+    import struct
+
+    data = path.read_bytes()
+    n = struct.unpack_from("<I", data, 12)[0]
+    doc = json.loads(data[20:20 + n])
+    blob = data[20 + n + 8:] if len(data) > 20 + n else b""
+    return doc, blob
+
+
+def _random_pose(skel, frames=7, seed=0, translations=False):
+    from unimate_jax.animation import Animation
+
+    rng = np.random.default_rng(seed)
+    q = rng.normal(size=(frames, skel.num_joints, 4))
+    q /= np.linalg.norm(q, axis=-1, keepdims=True)
+    root = skel.offsets[0] + rng.normal(size=(frames, 3))
+    local = skel.offsets + 0.2 * rng.normal(size=(frames,) + skel.offsets.shape) if translations else None
+    return Animation(skel, q, root, fps=24.0, local_translations=local, name="pose")
+
+
+def _file_world(doc, blob, anim_index, frame):
+    """Node world matrices of a written clip at key `frame`, evaluated from the file's JSON/BIN."""
+    nodes = doc["nodes"]
+    trs = {i: [np.asarray(n.get(key, default), float) for key, default in
+               (("translation", [0, 0, 0]), ("rotation", [0, 0, 0, 1]), ("scale", [1, 1, 1]))]
+           for i, n in enumerate(nodes)}
+
+    def read(a):
+        acc = doc["accessors"][a]
+        view = doc["bufferViews"][acc["bufferView"]]
+        width = {"SCALAR": 1, "VEC3": 3, "VEC4": 4}[acc["type"]]
+        off = view.get("byteOffset", 0) + acc.get("byteOffset", 0)
+        return np.frombuffer(blob, "<f4", acc["count"] * width, off).reshape(acc["count"], width)
+
+    ani = doc["animations"][anim_index]
+    for ch in ani["channels"]:
+        smp = ani["samplers"][ch["sampler"]]
+        slot = {"translation": 0, "rotation": 1}[ch["target"]["path"]]
+        trs[ch["target"]["node"]][slot] = read(smp["output"])[frame]
+    parent = {c: i for i, n in enumerate(nodes) for c in n.get("children", [])}
+    world = {}
+
+    def get(i):
+        if i not in world:
+            loc = _local_matrix(*trs[i])
+            world[i] = loc if i not in parent else get(parent[i]) @ loc
+        return world[i]
+
+    return {i: get(i) for i in range(len(nodes))}
+
+
+@pytest.fixture(scope="module")
+def rich_path(tmp_path_factory):
+    return build_asset(tmp_path_factory.mktemp("rich") / "rich.glb", mutate=_decorate)
+
+
+def _new_clip(back, name):
+    found = [a for a in back.animations if a.name == name]
+    assert len(found) == 1, [a.name for a in back.animations]
+    return found[0]
+
+
+@pytest.mark.parametrize("which", ["wave", "random", "random_translations"])
+def test_add_animation_reproduces_fk_and_skinning(which, rich_path, tmp_path):
+    asset = load_gltf(rich_path)
+    anim = {"wave": asset.animations[0],
+            "random": _random_pose(asset.skeleton),
+            "random_translations": _random_pose(asset.skeleton, seed=3, translations=True)}[which]
+    out = tmp_path / "out.glb"
+    assert uio.add_animation(rich_path, out, anim) == "unimate"
+    back = load_gltf(out, fps=anim.fps)
+    assert [a.name for a in back.animations] == ["wave", "unimate"]
+    new = _new_clip(back, "unimate")
+    assert new.num_frames == anim.num_frames
+    assert back.skeleton.names == asset.skeleton.names
+    np.testing.assert_array_equal(back.skeleton.parents, asset.skeleton.parents)
+    np.testing.assert_allclose(back.skeleton.offsets, asset.skeleton.offsets, atol=1e-6)
+    np.testing.assert_array_equal(back.joint_nodes, asset.joint_nodes)
+    assert _rel(kinematics.world_positions(new), kinematics.world_positions(anim)) < 1e-5
+    scale = np.abs(asset.vertices).max()
+    np.testing.assert_allclose(back.deform(new), asset.deform(anim), atol=1e-5 * scale)
+    # What a viewer computes from the written keys: G_j(t) @ IBM_j == our skinning matrices.
+    doc, blob = _glb_parts(out)
+    skin = asset.skinning_matrices(anim)
+    for k in (0, anim.num_frames - 1):
+        world = _file_world(doc, blob, 1, k)
+        expect = np.stack([world[n] @ np.linalg.inv(REST_WORLD[n]) for n in asset.joint_nodes])
+        np.testing.assert_allclose(skin[k], expect, atol=1e-5 * scale)
+    if which == "wave":  # frame 0 skinned vertices equal glTF's LBS of the source clip
+        verts, _, _, w = _body_mesh()
+        w = w / w.sum(1, keepdims=True)
+        ref = reference_world(0.0)
+        mats = np.stack([ref[n] @ np.linalg.inv(REST_WORLD[n]) for n in CHAIN])
+        expect = np.einsum("vk,kab,vb->va", w, mats[:, :3, :3], verts) + w @ mats[:, :3, 3]
+        np.testing.assert_allclose(back.deform(new)[0], expect, atol=1e-4)
+
+
+def test_add_animation_keeps_the_source_document(rich_path, tmp_path):
+    asset = load_gltf(rich_path)
+    out = tmp_path / "out.glb"
+    uio.add_animation(rich_path, out, _random_pose(asset.skeleton), name="walk")
+    src, src_blob = _glb_parts(rich_path)
+    doc, blob = _glb_parts(out)
+    assert src["materials"] and src["textures"] and src["images"] and src["samplers"]
+    for key in ("asset", "scene", "scenes", "nodes", "meshes", "materials", "textures", "images",
+                "samplers", "skins", "extensionsUsed"):
+        assert doc.get(key) == src.get(key), key
+    assert doc["nodes"][0]["extras"] == {"rig": "test"}
+    assert doc["animations"][0] == src["animations"][0]
+    n_acc, n_view = len(src["accessors"]), len(src["bufferViews"])
+    assert doc["accessors"][:n_acc] == src["accessors"] and doc["bufferViews"][:n_view] == src["bufferViews"]
+    assert blob[:len(src_blob)] == src_blob  # appended, never moved: every source view reads the same bytes
+    assert len(doc["buffers"]) == 1 and doc["buffers"][0]["byteLength"] <= len(blob)
+    ani = doc["animations"][1]
+    assert ani["name"] == "walk" and len(doc["animations"]) == 2
+    targets = sorted((c["target"]["node"], c["target"]["path"]) for c in ani["channels"])
+    assert targets == sorted((int(n), p) for n in asset.joint_nodes for p in ("rotation", "translation"))
+    assert {s["interpolation"] for s in ani["samplers"]} == {"LINEAR"}
+    times = doc["accessors"][ani["samplers"][0]["input"]]
+    assert times["min"] == [0.0] and times["max"] == [pytest.approx(6 / 24.0)]
+    assert all(v["byteOffset"] % 4 == 0 for v in doc["bufferViews"][n_view:])
+    # The dropped prop tree and the nodes above the root get no channels.
+    assert not {NODES[i][0] for i, _ in targets} & {"Armature", "prop_root", "prop_tip"}
+
+
+def test_add_animation_unique_name_and_same_path(rich_path, tmp_path):
+    asset = load_gltf(rich_path)
+    out = tmp_path / "out.glb"
+    uio.add_animation(rich_path, out, _random_pose(asset.skeleton, seed=1))
+    assert uio.add_animation(out, out, _random_pose(asset.skeleton, seed=2)) == "unimate_2"
+    back = load_gltf(out, fps=24.0)
+    assert [a.name for a in back.animations] == ["wave", "unimate", "unimate_2"]
+    assert _rel(kinematics.world_positions(_new_clip(back, "unimate_2")),
+                kinematics.world_positions(_random_pose(asset.skeleton, seed=2))) < 1e-5
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.glb"]
+
+
+@pytest.mark.parametrize("buffer", ["external", "data_uri"])
+def test_add_animation_from_gltf_merges_buffers_and_embeds_images(buffer, rich_path, tmp_path):
+    import base64
+
+    doc, blob = _glb_parts(rich_path)
+    src_dir = tmp_path / "src"
+    (src_dir / "textures").mkdir(parents=True)
+    if buffer == "external":
+        (src_dir / "rig data.bin").write_bytes(blob)
+        doc["buffers"] = [{"byteLength": len(blob), "uri": "rig%20data.bin"}]
+    else:
+        doc["buffers"] = [{"byteLength": len(blob),
+                           "uri": "data:application/octet-stream;base64," + base64.b64encode(blob).decode()}]
+    png = _png() + b"external"  # distinguishable from the embedded one
+    (src_dir / "textures" / "tex one.png").write_bytes(png)
+    doc["images"].append({"name": "file_tex", "uri": "textures/tex%20one.png"})
+    src = src_dir / "rig.gltf"
+    src.write_text(json.dumps(doc))
+    asset = load_gltf(src)
+    anim = _random_pose(asset.skeleton, seed=4, translations=True)
+    out = tmp_path / "elsewhere" / "out.glb"
+    uio.add_animation(src, out, anim)
+    new_doc, new_blob = _glb_parts(out)
+    assert len(new_doc["buffers"]) == 1 and "uri" not in new_doc["buffers"][0]
+    img = new_doc["images"][1]
+    view = new_doc["bufferViews"][img["bufferView"]]
+    assert img["mimeType"] == "image/png" and "uri" not in img and img["name"] == "file_tex"
+    assert new_blob[view["byteOffset"]:view["byteOffset"] + view["byteLength"]] == png
+    assert new_doc["images"][0] == doc["images"][0]
+    back = load_gltf(out, fps=anim.fps)
+    np.testing.assert_allclose(back.vertices, asset.vertices)
+    np.testing.assert_array_equal(back.faces, asset.faces)
+    new = _new_clip(back, "unimate")
+    assert _rel(kinematics.world_positions(new), kinematics.world_positions(anim)) < 1e-5
+    wave = load_gltf(out).animations[0]  # the source clip, at the source's 30 fps
+    assert _rel(kinematics.world_positions(wave),
+                kinematics.world_positions(asset.animations[0])) < 1e-6
+
+
+def test_add_animation_matrix_joint_and_skeleton_root_above_the_skin(tmp_path):
+    def matrix_spine_split_roots(b):
+        rest = _local_matrix(*_rest_trs()[2])
+        node = b.gltf.nodes[2]
+        node.translation = node.rotation = node.scale = None
+        node.matrix = [float(x) for x in rest.T.reshape(-1)]  # column-major
+        b.gltf.skins[0].joints = [2, 5]  # the skeleton root (hip) becomes their common parent
+        b.gltf.skins[0].inverseBindMatrices = b.acc(
+            np.stack([np.linalg.inv(REST_WORLD[n]).T.reshape(16) for n in (2, 5)]), "MAT4")
+        b.gltf.meshes[0].primitives[0].attributes.JOINTS_0 = b.acc(
+            np.zeros((len(_body_mesh()[0]), 4)), "VEC4", 5123)
+
+    src = build_asset(tmp_path / "m.glb", mutate=matrix_spine_split_roots, with_anim=False)
+    asset = load_gltf(src)
+    assert asset.skeleton.names == ("hip", "spine", "ik_helper")
+    anim = _random_pose(asset.skeleton, seed=5)
+    uio.add_animation(src, tmp_path / "o.glb", anim)
+    doc, _ = _glb_parts(tmp_path / "o.glb")
+    spine = doc["nodes"][2]
+    assert "matrix" not in spine
+    np.testing.assert_allclose(_local_matrix(spine["translation"], spine["rotation"], spine["scale"]),
+                               _local_matrix(*_rest_trs()[2]), atol=1e-6)
+    back = load_gltf(tmp_path / "o.glb", fps=anim.fps)
+    assert _rel(kinematics.world_positions(back.animations[0]), kinematics.world_positions(anim)) < 1e-5
+
+
+def test_add_animation_errors(rich_path, random_animation, tmp_path):
+    asset = load_gltf(rich_path)
+    with pytest.raises(GLTFError, match=r"give the output a \.glb suffix"):
+        uio.add_animation(rich_path, tmp_path / "o.gltf", asset.animations[0])
+    with pytest.raises(GLTFError, match="is not the asset's") as info:
+        uio.add_animation(rich_path, tmp_path / "o.glb", random_animation(0, num_joints=4))
+    assert str(info.value).startswith(f"{rich_path}: ") and "\n" not in str(info.value)
+    renamed = asset.skeleton.__class__(asset.skeleton.parents, asset.skeleton.offsets,
+                                       ("pelvis",) + asset.skeleton.names[1:])
+    with pytest.raises(GLTFError, match="joint 0 is 'pelvis', the asset's 'hip'"):
+        uio.add_animation(rich_path, tmp_path / "o.glb", asset.animations[0].replace(skeleton=renamed))
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_add_animation_mesh_bound_in_its_own_space(tmp_path):
+    # assimp/FBX style: inverse bind matrices relative to a mesh space M (scale 100, rotated,
+    # shifted) instead of the world, so G_j(rest) @ IBM_j == M for every joint.
+    m = _local_matrix([-3.0, 120.0, -300.0], _q([1, 0, 0], -90), [100.0, 100.0, 100.0])
+
+    def mesh_space(b):
+        ibm = np.stack([(np.linalg.inv(REST_WORLD[n]) @ m).T.reshape(16) for n in BODY_SKIN])
+        b.gltf.skins[0].inverseBindMatrices = b.acc(ibm, "MAT4")
+        verts = _body_mesh()[0].astype(float)
+        local = (verts - m[:3, 3]) @ np.linalg.inv(m[:3, :3]).T
+        b.gltf.meshes[0].primitives[0].attributes.POSITION = b.acc(local, "VEC3")
+
+    src = build_asset(tmp_path / "ms.glb", mutate=mesh_space, with_anim=False)
+    asset = load_gltf(src)
+    anim = _random_pose(asset.skeleton, seed=6)
+    uio.add_animation(src, tmp_path / "o.glb", anim)
+    doc, blob = _glb_parts(tmp_path / "o.glb")
+    skin = asset.skinning_matrices(anim)
+    for k in range(anim.num_frames):  # a viewer shows our skinning, placed like the rest mesh
+        world = _file_world(doc, blob, 0, k)
+        got = np.stack([world[n] @ np.linalg.inv(REST_WORLD[n]) @ m for n in asset.joint_nodes])
+        np.testing.assert_allclose(got, m @ skin[k], atol=1e-6 * np.abs(m).max())
+
+
+def test_load_source_and_save_like(rich_path, tmp_path):
+    asset, source = uio.load_source(rich_path)
+    assert source == rich_path
+    anim = _random_pose(asset.skeleton, seed=8)
+    uio.save_like(tmp_path / "o.glb", anim, asset, source, name="hop")
+    back = load_gltf(tmp_path / "o.glb", fps=anim.fps)
+    assert [a.name for a in back.animations] == ["wave", "hop"]  # the user's file, one clip more
+    assert _rel(kinematics.world_positions(back.animations[1]), kinematics.world_positions(anim)) < 1e-5
+    uio.save_like(tmp_path / "o.bvh", anim, asset, source)  # glTF rig -> default BVH layout
+    assert uio.load_bvh(tmp_path / "o.bvh").skeleton.names == asset.skeleton.names
+    with pytest.raises(FormatError, match="cannot write '.fbx'"):
+        uio.save_like(tmp_path / "o.fbx", anim, asset, source)
+
+
+def test_save_like_bvh_source(tmp_path):
+    from pathlib import Path
+
+    walk = Path(__file__).resolve().parents[1] / "unimate_jax/assets/truebones_chicken/Chicken_Walk.bvh"
+    asset, source = uio.load_source(walk)
+    clip = asset.animations[0]
+    uio.save_like(tmp_path / "o.bvh", clip, asset, source)  # layout kept
+    assert uio.read_layout(tmp_path / "o.bvh") == uio.read_layout(walk)
+    uio.save_like(tmp_path / "o.glb", clip, asset, source, name="walk")  # no mesh: save_gltf
+    back = load_gltf(tmp_path / "o.glb")
+    assert [a.name for a in back.animations] == ["walk"]
+    assert _rel(kinematics.world_positions(back.animations[0]), kinematics.world_positions(clip)) < 1e-5

@@ -183,3 +183,35 @@ def test_jnp_deep_chain_matches_numpy():
     wr, wp = kin.forward_kinematics(parents, jnp.asarray(quats, jnp.float32), jnp.asarray(trans, jnp.float32))
     np.testing.assert_allclose(np.asarray(wp), ref_pos, atol=1e-4)
     np.testing.assert_allclose(np.asarray(wr), ref_rot, atol=1e-5)
+
+
+def test_linear_blend_skinning_matches_asset_deform(random_animation):
+    """numpy and jitted jnp LBS equal `RiggedAsset.deform` (4 influences, translation channels)."""
+    pytest.importorskip("jax")
+    import jax
+    import jax.numpy as jnp
+
+    from unimate_jax.io.gltf import RiggedAsset
+
+    anim = random_animation(3, num_joints=9, num_frames=6, translations=True)
+    skel = anim.skeleton
+    rng = np.random.default_rng(0)
+    v = 40
+    verts = skel.rest_positions[rng.integers(0, 9, v)] + 0.3 * rng.normal(size=(v, 3))
+    joints = rng.integers(0, 9, (v, 4))
+    weights = rng.random((v, 4))
+    weights[:5, 2:] = 0.0  # some vertices with fewer influences
+    weights /= weights.sum(1, keepdims=True)
+    asset = RiggedAsset(skel, verts, np.zeros((0, 3), np.int64), joints, weights)
+    want = asset.deform(anim)
+    world_rot, world_pos = kin.world_transforms(anim)
+    got = kin.linear_blend_skinning(verts, joints, weights, world_rot, world_pos, skel.rest_positions)
+    assert isinstance(got, np.ndarray) and got.shape == (6, v, 3)
+    np.testing.assert_allclose(got, want, atol=1e-10)
+    lbs = jax.jit(kin.linear_blend_skinning)
+    got_j = lbs(*(jnp.asarray(a) for a in (verts, joints, weights, world_rot, world_pos,
+                                          skel.rest_positions)))
+    np.testing.assert_allclose(np.asarray(got_j), want, atol=1e-5)  # float32, |x| ~ 10
+    with pytest.raises(kin.KinematicsError):
+        kin.linear_blend_skinning(verts, joints[:, :3], weights, world_rot, world_pos,
+                                  skel.rest_positions)

@@ -150,7 +150,7 @@ def batches():
 
 out = {}
 try:
-    loop.train_and_evaluate(config, work, batches=batches(), stream=None)
+    loop.train_and_evaluate(config, work, batches=batches(), stats=ds.stats, stream=None)
 except loop.NonFiniteError as e:
     out["error"] = str(e)
 ck = checkpoint.Checkpointer(work)

@@ -179,7 +179,11 @@ def test_minilm_matches_transformers_pooling(minilm):
     directory, _ = encoder.resolve_checkpoint("minilm")
     model = transformers.BertModel.from_pretrained(str(directory)).eval()
     texts = PROMPTS + ["a long-tailed lizard slowly climbs up a steep rock, then turns its head left"]
-    batch = minilm.tokenizer(texts, padding=True, return_tensors="np")
+    reference = transformers.AutoTokenizer.from_pretrained(str(directory))
+    batch = reference(texts, padding=True, return_tensors="np")
+    # Our tokenizer (tokenizers library, no transformers import) gives transformers' ids.
+    assert minilm.token_ids(texts) == [list(r[m]) for r, m in zip(batch["input_ids"],
+                                                                  batch["attention_mask"].astype(bool))]
     ids, mask = batch["input_ids"], batch["attention_mask"].astype(bool)
     hidden = _torch_hidden(model, ids, mask)
     pooled = (hidden * mask[..., None]).sum(1) / mask.sum(1, keepdims=True)

@@ -140,3 +140,23 @@ def test_metrics_writer_appends_jsonl(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "step 1 | loss 0.5 | grad_norm 2" in out
     assert format_metrics(3, {"step": 3, "loss": float("nan")}) == "step 3 | loss nan"
+
+
+def test_custom_batches_without_stats_are_refused(tmp_path):
+    """Normalised batches without their statistics would run the geodesic term on normalised
+    6-D channels; that is an error, before any work starts."""
+    from unimate_jax.config_loading import load_config
+    from unimate_jax.train import loop
+
+    config = load_config("configs/tiny.py")
+    with pytest.raises(loop.TrainingError, match="needs stats="):
+        loop.train_and_evaluate(config, tmp_path, batches=iter(()), stream=None)
+    assert not any(tmp_path.iterdir())
+
+
+def test_frames_variant_moves_the_training_window():
+    from unimate_jax.config_loading import load_config
+
+    config = load_config("configs/default.py:frames=180")
+    assert config.model.num_frames == config.data.num_frames == 180
+    assert config.data.zoo_frames >= 180

@@ -75,7 +75,9 @@ def _common_args(p: argparse.ArgumentParser) -> None:
 
 def _load_animator(checkpoint):
     t0 = time.perf_counter()
-    from unimate_jax.animate import Animator  # imports JAX
+    import jax  # noqa: F401  (timed here: the largest import)
+
+    from unimate_jax.animate import Animator
 
     t1 = time.perf_counter()
     animator = Animator.load(checkpoint)

@@ -154,3 +154,39 @@ def local_from_world(parents, world_rot):
     par = world_rot[..., parents, :, :]
     local = xp.swapaxes(par, -1, -2) @ world_rot
     return xp.concatenate([world_rot[..., :1, :, :], local[..., 1:, :, :]], axis=-3)
+
+
+def linear_blend_skinning(vertices, joints, weights, world_rot, world_pos, rest_positions):
+    """Posed vertex positions by linear blend skinning (the bind pose is the rest pose).
+
+    Joint j moves a rest point x to `R_j (x - rest_j) + p_j`; a vertex is the weighted sum of
+    its four influences' moves. Works on numpy or `jax.numpy` arrays (jit-able).
+
+    Args:
+      vertices: (V, 3) rest positions.
+      joints: (V, 4) integer joint indices of the influences.
+      weights: (V, 4) skinning weights (rows sum to 1; a zero row collapses to the origin).
+      world_rot: (T, J, 3, 3) posed world rotations (`forward_kinematics`).
+      world_pos: (T, J, 3) posed world joint positions.
+      rest_positions: (J, 3) rest world joint positions.
+    Returns:
+      (T, V, 3) posed vertices in the array module of the inputs.
+    """
+    xp = rot.array_module(vertices, joints, weights, world_rot, world_pos, rest_positions)
+    verts, w = rot._float(vertices, xp), rot._float(weights, xp)
+    r, p, rest = rot._float(world_rot, xp), rot._float(world_pos, xp), rot._float(rest_positions, xp)
+    idx = xp.asarray(joints)
+    if (verts.ndim != 2 or verts.shape[-1] != 3 or idx.shape != (verts.shape[0], 4)
+            or w.shape != idx.shape):
+        raise KinematicsError(f"skinning expects vertices (V, 3), joints and weights (V, 4); got "
+                              f"{tuple(verts.shape)}, {tuple(idx.shape)}, {tuple(w.shape)}")
+    j = rest.shape[0]
+    if r.shape[-3:] != (j, 3, 3) or r.ndim != 4 or p.shape != r.shape[:-1]:
+        raise KinematicsError(f"skinning expects world_rot (T, {j}, 3, 3) and world_pos "
+                              f"(T, {j}, 3); got {tuple(r.shape)}, {tuple(p.shape)}")
+    # Per-joint affine [R | p - R rest], blended per vertex before it is applied: one (V, 3, 4)
+    # matrix per frame instead of four transformed copies of every vertex.
+    trans = p - (r @ rest[..., None])[..., 0]
+    affine = xp.concatenate([r, trans[..., None]], axis=-1)  # (T, J, 3, 4)
+    blend = xp.einsum("vk,tvkab->tvab", w, affine[:, idx])  # (T, V, 3, 4)
+    return (blend[..., :3] @ verts[..., None])[..., 0] + blend[..., 3]

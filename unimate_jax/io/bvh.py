@@ -13,11 +13,18 @@ Conventions (the usual BVH ones):
   (`Animation.local_translations`). When only the root has position channels,
   `local_translations` is None.
 - The file's DFS joint order is re-serialised breadth-first by `Skeleton.from_parents`.
+
+Round trips: `read_layout(path)` returns the file's channel layout (`BVHLayout`: which joints have
+position channels, each joint's rotation order, the order of channels within a joint), and
+`save_bvh(..., layout=layout)` writes exactly that layout back, so a pipeline gets its own joint
+names, hierarchy, OFFSETs, End Sites and CHANNELS lines with new motion.
 """
 from __future__ import annotations
 
+import dataclasses
 import os
 import re
+import warnings
 from pathlib import Path
 from typing import Sequence
 
@@ -35,13 +42,59 @@ _TOKEN = re.compile(r"[{}]|[^\s{}]+")
 _BAD_NAME = re.compile(r"[{}\r\n\t]")  # braces and line breaks in names would break the grammar
 
 
+@dataclasses.dataclass(frozen=True)
+class BVHLayout:
+    """The channel layout of a BVH file, per joint in the skeleton's BFS order.
+
+    Attributes:
+      names: J joint names (as `Skeleton.names`).
+      parents: J BFS parent indices (parents[0] == 0).
+      channels: per joint, its channel names in file order, e.g.
+        ("Xposition", "Yposition", "Zposition", "Zrotation", "Yrotation", "Xrotation"), or ().
+      indent: the file's indentation step (a tab, or spaces), so a rewrite looks the same.
+    """
+
+    names: tuple[str, ...]
+    parents: tuple[int, ...]
+    channels: tuple[tuple[str, ...], ...]
+    indent: str = "\t"
+
+    def __post_init__(self):
+        object.__setattr__(self, "names", tuple(str(n) for n in self.names))
+        object.__setattr__(self, "parents", tuple(int(p) for p in self.parents))
+        object.__setattr__(self, "channels", tuple(tuple(str(c) for c in cs) for cs in self.channels))
+        if not self.indent or set(self.indent) - {" ", "\t"}:
+            raise BVHError(f"BVH layout: indent must be tabs or spaces, got {self.indent!r}")
+        if not len(self.names) == len(self.parents) == len(self.channels):
+            raise BVHError(f"BVH layout: {len(self.names)} names, {len(self.parents)} parents and "
+                           f"{len(self.channels)} channel lists (expected one per joint)")
+        for name, chans in zip(self.names, self.channels):
+            for c in chans:
+                if c not in _CHANNELS:
+                    raise BVHError(f"BVH layout: unknown channel {c!r} on joint {name!r}")
+            for kind in ("position", "rotation"):
+                axes = [_CHANNELS[c][1] for c in chans if _CHANNELS[c][0] == kind]
+                if axes and sorted(axes) != [0, 1, 2]:
+                    raise BVHError(f"BVH layout: joint {name!r} has {kind} channels "
+                                   f"{''.join('XYZ'[a] for a in axes)!r}; expected X, Y, Z once each")
+
+    def rotation_order(self, j: int) -> str | None:
+        """Euler order of joint j's rotation channels ("ZXY", ...), None without rotation channels."""
+        axes = ["XYZ"[_CHANNELS[c][1]] for c in self.channels[j] if _CHANNELS[c][0] == "rotation"]
+        return "".join(axes) or None
+
+    def has_position(self, j: int) -> bool:
+        return any(_CHANNELS[c][0] == "position" for c in self.channels[j])
+
+
 class _Joint:
-    __slots__ = ("name", "parent", "line", "offset", "channels", "channel_line")
+    __slots__ = ("name", "parent", "line", "offset", "channels", "channel_names", "channel_line")
 
     def __init__(self, name: str, parent: int, line: int):
         self.name, self.parent, self.line = name, parent, line
         self.offset: tuple[float, float, float] | None = None
         self.channels: list[tuple[str, int]] | None = None  # (kind, axis) in file order
+        self.channel_names: tuple[str, ...] = ()  # as written in the file
         self.channel_line = line
 
 
@@ -141,13 +194,14 @@ def _parse_hierarchy(tokens: _Tokens) -> tuple[list[_Joint], list[tuple[int, tup
             if count not in (0, 3, 6):
                 raise tokens.error(line, f"joint {joint.name!r} has CHANNELS {count}; "
                                          "expected 0, 3 or 6")
-            channels = []
+            channels, names = [], []
             for _ in range(count):
                 name, nline = tokens.next("a channel name")
                 if name not in _CHANNELS:
                     raise tokens.error(nline, f"unknown channel {name!r} on joint {joint.name!r} "
                                               "(expected Xposition..Zrotation)")
                 channels.append(_CHANNELS[name])
+                names.append(name)
             for kind in ("position", "rotation"):
                 axes = [a for k, a in channels if k == kind]
                 if axes and sorted(axes) != [0, 1, 2]:
@@ -155,6 +209,7 @@ def _parse_hierarchy(tokens: _Tokens) -> tuple[list[_Joint], list[tuple[int, tup
                     raise tokens.error(line, f"joint {joint.name!r} has {kind} channels {names!r}; "
                                              "expected each of X, Y, Z exactly once")
             joint.channels, joint.channel_line = channels, line
+            joint.channel_names = tuple(names)
         elif tok == "JOINT":
             if in_end:
                 raise tokens.error(line, "End Site cannot contain a JOINT")
@@ -267,11 +322,39 @@ def load_bvh(path: str | os.PathLike) -> Animation:
 
     Returns:
       An `Animation` on a BFS-ordered `Skeleton` (names, OFFSETs, End Sites from the file),
-      fps = 1 / frame time, name = the file stem.
+      fps = 1 / frame time, name = the file stem. `read_layout(path)` gives the channel layout.
     Raises:
       BVHError ("<file>:<line>: <what is wrong>") on malformed input; FileNotFoundError.
     """
     path = Path(path)
+    lines, motion, joints, ends = _read_hierarchy(path)
+    columns = []  # per joint: first column
+    c = 0
+    for joint in joints:
+        columns.append(c)
+        c += len(joint.channels or [])
+    values, frame_time = _parse_motion(str(path), lines, motion + 1, c)
+    return _to_animation(path, joints, ends, columns, values, frame_time)
+
+
+def read_layout(path: str | os.PathLike) -> BVHLayout:
+    """The channel layout of a BVH file, in the BFS joint order `load_bvh` uses (see `save_bvh`)."""
+    path = Path(path)
+    lines, _, joints, ends = _read_hierarchy(path)
+    skel, order = _skeleton(path, joints, ends)
+    indent = "\t"
+    for line in lines[joints[0].line:joints[0].line + 3]:  # the root's OFFSET / CHANNELS line
+        body = line.lstrip()
+        if body.startswith(("OFFSET", "CHANNELS")):
+            lead = line[:len(line) - len(body)]
+            indent = lead if lead and not set(lead) - {" ", "\t"} else indent
+            break
+    return BVHLayout(skel.names, tuple(int(p) for p in skel.parents),
+                     tuple(joints[i].channel_names for i in order), indent)
+
+
+def _read_hierarchy(path: Path) -> tuple[list[str], int, list[_Joint], list]:
+    """(lines, index of the MOTION line, joints in file order, End Sites)."""
     try:
         text = path.read_text(encoding="utf-8", errors="replace")
     except IsADirectoryError:
@@ -290,15 +373,16 @@ def load_bvh(path: str | os.PathLike) -> Animation:
     joints, ends = _parse_hierarchy(tokens)
     if motion >= len(lines):
         raise BVHError(f"{path}:{len(lines)}: missing MOTION section")
+    return lines, motion, joints, ends
 
-    columns = []  # per joint: (first column, channels)
-    c = 0
-    for joint in joints:
-        channels = joint.channels or []
-        columns.append(c)
-        c += len(channels)
-    values, frame_time = _parse_motion(str(path), lines, motion + 1, c)
-    return _to_animation(path, joints, ends, columns, values, frame_time)
+
+def _skeleton(path: Path, joints: list[_Joint], ends) -> tuple[Skeleton, np.ndarray]:
+    offsets = np.asarray([j.offset for j in joints], np.float64)
+    try:
+        return Skeleton.from_parents([j.parent for j in joints], offsets, [j.name for j in joints],
+                                     ends)
+    except SkeletonError as e:
+        raise BVHError(f"{path}:{joints[0].line}: {e}") from None
 
 
 def _to_animation(path: Path, joints: list[_Joint], ends, columns, values: np.ndarray,
@@ -327,11 +411,7 @@ def _to_animation(path: Path, joints: list[_Joint], ends, columns, values: np.nd
         idx = np.asarray([k for k, _ in items])
         cols = np.asarray([cs for _, cs in items])  # (n_order, 3)
         quats[:, idx] = rot.euler_to_quat(values[:, cols], order, degrees=True)
-    parents = [j.parent for j in joints]
-    try:
-        skel, order = Skeleton.from_parents(parents, offsets, [j.name for j in joints], ends)
-    except SkeletonError as e:
-        raise BVHError(f"{path}:{joints[0].line}: {e}") from None
+    skel, order = _skeleton(path, joints, ends)
     local = trans[:, order] if has_pos[1:].any() else None
     return Animation(skel, quats[:, order], trans[:, 0], fps=_fps(frame_time),
                      local_translations=local, name=path.stem)
@@ -351,35 +431,50 @@ def _fmt(v: float) -> str:
 
 
 def save_bvh(path: str | os.PathLike, animation: Animation, order: str | Sequence[str] = "ZXY",
-             positions: str = "auto") -> None:
+             positions: str = "auto", layout: BVHLayout | None = None) -> None:
     """Writes an animation as BVH (atomically: temp file in the same folder + os.replace).
 
     Args:
       path: output file.
       animation: the clip; rotations are written as Euler angles in degrees.
       order: rotation channel order for every joint ("XYZ".."ZYX"), or one order per joint
-        (BFS indexing).
+        (BFS indexing). Ignored with `layout`.
       positions: "auto" (root 6 channels; other joints 6 when `local_translations` is set,
         else 3), "root" (only the root has position channels), or "all" (6 everywhere).
+        Ignored with `layout`.
+      layout: a `read_layout` result for the animation's skeleton (same names and parents):
+        every joint gets exactly that CHANNELS list, in that order. Position channels carry
+        `root_positions` (root) or the per-frame local translations (the rest OFFSET when
+        `local_translations` is None); rotations use each joint's Euler order. Motion the layout
+        has no channel for (e.g. rotation of a CHANNELS 0 joint) is dropped with a UserWarning.
     """
     from unimate_jax import rotations as rot
 
     skel = animation.skeleton
     j = skel.num_joints
-    orders = [order] * j if isinstance(order, str) else list(order)
-    if len(orders) != j:
-        raise BVHError(f"{path}: got {len(orders)} rotation orders for {j} joints")
-    for o in orders:
-        if o not in EULER_ORDERS:
-            raise BVHError(f"{path}: unknown rotation order {o!r} (expected one of "
-                           f"{', '.join(EULER_ORDERS)})")
-    if positions not in ("auto", "root", "all"):
-        raise BVHError(f"{path}: positions must be 'auto', 'root' or 'all', got {positions!r}")
-    with_pos = np.zeros(j, bool)
-    with_pos[0] = True
-    if positions == "all" or (positions == "auto" and animation.local_translations is not None):
-        with_pos[:] = True
     trans = animation.translations()  # (T, J, 3), root row = root positions
+    if layout is not None:
+        if layout.names != skel.names or layout.parents != tuple(int(p) for p in skel.parents):
+            raise BVHError(f"{path}: the layout's skeleton ({len(layout.names)} joints) is not the "
+                           f"animation's ({j} joints, same names and BFS parents needed)")
+        chans = [list(c) for c in layout.channels]
+        _warn_dropped(path, animation, layout, trans)
+    else:
+        orders = [order] * j if isinstance(order, str) else list(order)
+        if len(orders) != j:
+            raise BVHError(f"{path}: got {len(orders)} rotation orders for {j} joints")
+        for o in orders:
+            if o not in EULER_ORDERS:
+                raise BVHError(f"{path}: unknown rotation order {o!r} (expected one of "
+                               f"{', '.join(EULER_ORDERS)})")
+        if positions not in ("auto", "root", "all"):
+            raise BVHError(f"{path}: positions must be 'auto', 'root' or 'all', got {positions!r}")
+        with_pos = np.zeros(j, bool)
+        with_pos[0] = True
+        if positions == "all" or (positions == "auto" and animation.local_translations is not None):
+            with_pos[:] = True
+        chans = [(["Xposition", "Yposition", "Zposition"] if with_pos[k] else [])
+                 + [f"{a}rotation" for a in orders[k]] for k in range(j)]
 
     children = [[] for _ in range(j)]
     for k in range(1, j):
@@ -388,30 +483,29 @@ def save_bvh(path: str | os.PathLike, animation: Animation, order: str | Sequenc
     for k, off in skel.end_sites:
         ends.setdefault(k, []).append(off)
 
+    step = "\t" if layout is None else layout.indent
     out = ["HIERARCHY"]
     dfs = []
     # Explicit stack instead of recursion: chains of thousands of joints are fine.
     stack: list = [("open", 0, 0)]
     while stack:
         action, k, depth = stack.pop()
-        pad = "\t" * depth
+        pad = step * depth
         if action == "close":
             out.append(pad + "}")
             continue
         if action == "end":
             off = k
             out += [pad + "End Site", pad + "{",
-                    f"{pad}\tOFFSET {' '.join(_fmt(v) for v in off)}", pad + "}"]
+                    f"{pad}{step}OFFSET {' '.join(_fmt(v) for v in off)}", pad + "}"]
             continue
         dfs.append(k)
         name = _BAD_NAME.sub("_", skel.names[k].strip()) or f"joint{k}"
         out.append(f"{pad}{'ROOT' if k == 0 else 'JOINT'} {name}")
         out.append(pad + "{")
-        inner = pad + "\t"
+        inner = pad + step
         out.append(f"{inner}OFFSET {' '.join(_fmt(v) for v in skel.offsets[k])}")
-        rot_names = [f"{a}rotation" for a in orders[k]]
-        chans = (["Xposition", "Yposition", "Zposition"] if with_pos[k] else []) + rot_names
-        out.append(f"{inner}CHANNELS {len(chans)} {' '.join(chans)}")
+        out.append(f"{inner}CHANNELS {len(chans[k])}" + "".join(f" {c}" for c in chans[k]))
         # Pushed in reverse: children first (file order), then End Sites, then the brace.
         stack.append(("close", k, depth))
         for off in reversed(ends.get(k, [])):
@@ -422,9 +516,17 @@ def save_bvh(path: str | os.PathLike, animation: Animation, order: str | Sequenc
     t = animation.num_frames
     blocks = []
     for k in dfs:
-        if with_pos[k]:
-            blocks.append(trans[:, k])
-        blocks.append(rot.quat_to_euler(animation.rotations[:, k], orders[k], degrees=True))
+        kinds = [_CHANNELS[c] for c in chans[k]]
+        rot_order = "".join("XYZ"[a] for kind, a in kinds if kind == "rotation")
+        euler = (rot.quat_to_euler(animation.rotations[:, k], rot_order, degrees=True)
+                 if rot_order else None)
+        r = 0
+        for kind, a in kinds:  # one column per channel, in the joint's channel order
+            if kind == "position":
+                blocks.append(trans[:, k, a:a + 1])
+            else:
+                blocks.append(euler[:, r:r + 1])
+                r += 1
     data = np.concatenate(blocks, axis=1) if blocks else np.zeros((t, 0))
     out += ["MOTION", f"Frames: {t}", f"Frame Time: {_fmt(1.0 / animation.fps)}"]
     body = "\n".join(" ".join(_fmt(v) for v in row) for row in data)
@@ -432,3 +534,24 @@ def save_bvh(path: str | os.PathLike, animation: Animation, order: str | Sequenc
     atomic_write_text(path, text)
 
 
+def _warn_dropped(path, animation: Animation, layout: BVHLayout, trans: np.ndarray) -> None:
+    """Warns about motion that `layout` has no channels for (it cannot be written)."""
+    from unimate_jax import rotations as rot
+
+    skel = animation.skeleton
+    extent = max(float(np.abs(skel.rest_positions).max()), 1e-12)
+    lost = []
+    for k in range(skel.num_joints):
+        if layout.rotation_order(k) is None:
+            w = np.abs(rot.quat_normalize(animation.rotations[:, k])[:, 0])
+            angle = 2.0 * np.degrees(np.arccos(np.clip(w, 0.0, 1.0))).max(initial=0.0)
+            if angle > 1e-4:
+                lost.append(f"{skel.names[k]!r} rotation (up to {angle:.3g} deg)")
+        if not layout.has_position(k):
+            moved = np.abs(trans[:, k] - skel.offsets[k]).max(initial=0.0)
+            if moved > 1e-6 * extent:
+                lost.append(f"{skel.names[k]!r} translation (up to {moved:.3g} from its OFFSET)")
+    if lost:
+        warnings.warn(f"{path}: the BVH layout has no channels for {len(lost)} motion part(s), "
+                      f"not written: {', '.join(lost[:3])}" + (", ..." if len(lost) > 3 else ""),
+                      UserWarning, stacklevel=3)

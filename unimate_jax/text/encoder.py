@@ -139,6 +139,37 @@ def _ceil_to(n: int, k: int) -> int:
     return -(-n // k) * k
 
 
+class _FastTokenizer:
+    """`tokenizer.json` through the `tokenizers` library: the part of a transformers tokenizer
+    the encoder uses, without importing transformers (about 5 s on these CPUs)."""
+
+    def __init__(self, directory: Path):
+        from tokenizers import Tokenizer
+
+        self._tok = Tokenizer.from_file(str(directory / "tokenizer.json"))
+        self._tok.no_padding()
+        config = directory / "tokenizer_config.json"
+        self.model_max_length = (json.loads(config.read_text()).get("model_max_length")
+                                 if config.is_file() else None)
+
+    def __call__(self, texts, add_special_tokens=True, truncation=True, max_length=None):
+        if truncation and max_length:
+            self._tok.enable_truncation(int(max_length))
+        else:
+            self._tok.no_truncation()
+        enc = self._tok.encode_batch(list(texts), add_special_tokens=add_special_tokens)
+        return {"input_ids": [e.ids for e in enc]}
+
+
+def _load_tokenizer(directory: Path):
+    """The fast `tokenizers` path when the checkpoint has tokenizer.json, else transformers."""
+    if (directory / "tokenizer.json").is_file():
+        return _FastTokenizer(directory)
+    from transformers import AutoTokenizer
+
+    return AutoTokenizer.from_pretrained(str(directory))
+
+
 class TextEncoder:
     """A frozen text encoder: texts -> token states (N, L, D) + mask, or pooled vectors (N, D)."""
 
@@ -169,9 +200,7 @@ class TextEncoder:
         directory, name = resolve_checkpoint(name_or_path)
         module, params, config = load_model(directory)
         try:
-            from transformers import AutoTokenizer
-
-            tokenizer = AutoTokenizer.from_pretrained(str(directory))
+            tokenizer = _load_tokenizer(directory)
         except Exception as e:
             raise TextEncoderError(f"{directory}: cannot load the tokenizer ({type(e).__name__}: {e})") from None
         pooling, normalize, st_max = _sentence_transformers_head(directory)

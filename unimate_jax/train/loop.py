@@ -131,7 +131,7 @@ def _enable_compilation_cache(config) -> None:
     jax.config.update("jax_compilation_cache_dir", str(task.cache_root(config) / "xla"))
 
 
-def train_and_evaluate(config, workdir, *, batches: Iterator | None = None,
+def train_and_evaluate(config, workdir, *, batches: Iterator | None = None, stats=None,
                        stream="stdout") -> TrainResult:
     """Trains TADiT per `config`, writing checkpoints and metrics.jsonl under `workdir`.
 
@@ -140,12 +140,18 @@ def train_and_evaluate(config, workdir, *, batches: Iterator | None = None,
       workdir: run directory; resumes from its latest checkpoint.
       batches: optional iterator of this process's host `Batch`es starting at the resumed step
         (default: the data pipeline of `config.data`).
+      stats: the feature statistics `batches` were normalised with (required with `batches`
+        when flow.lambda_geo > 0: the geodesic term must see de-normalised 6-D rotations).
       stream: where the per-step lines go (None: silent; metrics.jsonl is written anyway).
     Returns:
       TrainResult. Raises UnimateError subclasses for bad configs, foreign checkpoints,
       indivisible batches and non-finite losses (the CLI prints them as one line).
     """
     _check_config(config)
+    if batches is not None and stats is None and float(config.flow.lambda_geo) > 0:
+        raise TrainingError("train_and_evaluate(batches=...) needs stats= (the statistics the "
+                            "batches were normalised with): the geodesic loss must not run on "
+                            "normalised 6-D channels; or set flow.lambda_geo=0")
     if stream == "stdout":
         stream = sys.stdout
     import jax
@@ -167,7 +173,11 @@ def train_and_evaluate(config, workdir, *, batches: Iterator | None = None,
     shd.check_global_batch(int(config.train.batch_size), mesh, nproc)  # before touching data
     text = task.text_interface(config) if batches is None else None  # width check first
     dataset = task.open_dataset(config) if batches is None else None
-    run = setup(config, mesh, stats=getattr(dataset, "stats", None), process_count=nproc)
+    if dataset is not None:
+        stats = dataset.stats
+        if stats is None:
+            raise TrainingError(f"dataset {config.data.dir or 'zoo'} has no feature statistics")
+    run = setup(config, mesh, stats=stats, process_count=nproc)
     if pid == 0 and dataset is not None:
         _save_run_files(workdir, config, dataset.stats)
 

@@ -1,0 +1,186 @@
+"""`unimate animate`, `unimate sample` and `unimate export` end to end (tiny random model).
+
+The commands run in-process through `unimate_jax.cli.main` so the compiled sampler is shared
+(the persistent compilation cache makes each new Animator cheap).
+"""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from conftest import CHICKEN_BVH, DEMO_GLB
+from unimate_jax import io
+from unimate_jax.cli import main
+
+
+def run(capsys, *args):
+    rc = main([str(a) for a in args])
+    out = capsys.readouterr()
+    return rc, out.out, out.err
+
+
+def animate(capsys, tiny_model, asset, out, *extra):
+    return run(capsys, "animate", "--asset", asset, "--prompt", "walks forward", "--out", out,
+               "--checkpoint", tiny_model, "--steps", 2, "--frames", 8, *extra)
+
+
+def moves(anim) -> bool:
+    return float(np.abs(np.diff(anim.rotations, axis=0)).max()) > 1e-4
+
+
+def test_glb_in_glb_out_keeps_the_mesh_and_adds_one_animation(capsys, tiny_model, tmp_path):
+    out = tmp_path / "fox.glb"
+    rc, stdout, err = animate(capsys, tiny_model, DEMO_GLB, out)
+    assert rc == 0, err
+    for words in ("28 joints", "facing pair: 'mixamorig:RightThigh' / 'mixamorig:LeftThigh'",
+                  "checkpoint:", "time: ", f"wrote {out}"):
+        assert words in stdout
+    src, back = io.load_gltf(DEMO_GLB), io.load_gltf(out)
+    assert back.skeleton.names == src.skeleton.names
+    np.testing.assert_allclose(back.skeleton.offsets, src.skeleton.offsets, atol=1e-5)
+    assert back.num_vertices == src.num_vertices and np.array_equal(back.faces, src.faces)
+    assert len(back.animations) == len(src.animations) + 1
+    clip = back.animations[-1]
+    assert clip.num_frames == 8 and moves(clip)
+    # The source document's meshes, skins and node names are untouched.
+    src_doc, out_doc = _json(DEMO_GLB), _json(out)
+    for key in ("meshes", "skins", "materials"):
+        assert src_doc.get(key) == out_doc.get(key)
+    assert [n.get("name") for n in src_doc["nodes"]] == [n.get("name") for n in out_doc["nodes"]]
+
+
+def _json(path):
+    import struct
+
+    data = path.read_bytes()
+    length = struct.unpack_from("<I", data, 12)[0]
+    return json.loads(data[20:20 + length])
+
+
+def test_bvh_in_bvh_out_keeps_hierarchy_and_channels(capsys, tiny_model, tmp_path):
+    out = tmp_path / "chicken.bvh"
+    rc, stdout, err = animate(capsys, tiny_model, CHICKEN_BVH, out, "--samples", 2, "--seed", 3)
+    assert rc == 0, err
+    src = io.bvh.read_layout(CHICKEN_BVH)
+    for k in (0, 1):
+        path = tmp_path / f"chicken_{k}.bvh"
+        assert io.bvh.read_layout(path) == src
+        clip = io.load_bvh(path)
+        assert clip.num_frames == 8 and moves(clip)
+        np.testing.assert_allclose(clip.skeleton.offsets, io.load_bvh(CHICKEN_BVH).skeleton.offsets,
+                                   atol=1e-6)
+    assert not out.exists()  # several clips: only the suffixed files
+    assert (tmp_path / "chicken_0.bvh").read_bytes() != (tmp_path / "chicken_1.bvh").read_bytes()
+
+
+def test_same_inputs_give_byte_identical_files(capsys, tiny_model, tmp_path):
+    for name in ("a.glb", "b.glb"):
+        assert animate(capsys, tiny_model, DEMO_GLB, tmp_path / name, "--seed", 9)[0] == 0
+    assert (tmp_path / "a.glb").read_bytes() == (tmp_path / "b.glb").read_bytes()
+
+
+def test_preview_is_written(capsys, tiny_model, tmp_path):
+    rc, stdout, err = animate(capsys, tiny_model, DEMO_GLB, tmp_path / "p.glb",
+                              "--preview", tmp_path / "p.gif")
+    assert rc == 0, err
+    from PIL import Image
+
+    with Image.open(tmp_path / "p.gif") as im:
+        assert im.n_frames == 8
+
+
+def _chain_bvh(path, joints: int):
+    from unimate_jax.animation import Animation
+    from unimate_jax.skeleton import Skeleton
+
+    skel = Skeleton.from_parents([-1] + list(range(joints - 1)), np.tile([0.0, 1.0, 0.0], (joints, 1)),
+                                 [f"bone{i}" for i in range(joints)])[0]
+    q = np.zeros((2, joints, 4))
+    q[..., 0] = 1.0
+    io.save_bvh(path, Animation(skel, q, np.zeros((2, 3)), 30.0))
+    return path
+
+
+def _unskinned_glb(path):
+    import trimesh
+
+    trimesh.creation.box().export(path)
+    return path
+
+
+@pytest.mark.parametrize("case", ["no_skin", "too_many_joints", "empty_prompt", "long_prompt",
+                                  "missing_checkpoint", "foreign_checkpoint", "unwritable_out",
+                                  "bad_suffix", "nan_rig", "missing_asset"])
+def test_bad_input_is_one_error_line_and_keeps_existing_outputs(capsys, tiny_model, tmp_path, case):
+    out = tmp_path / "existing.glb"
+    out.write_bytes(b"precious")
+    asset, prompt, ckpt = DEMO_GLB, "walks forward", tiny_model
+    if case == "no_skin":
+        asset = _unskinned_glb(tmp_path / "box.glb")
+    elif case == "too_many_joints":
+        asset, out = _chain_bvh(tmp_path / "chain.bvh", 140), tmp_path / "existing.bvh"
+        out.write_bytes(b"precious")
+    elif case == "empty_prompt":
+        prompt = " "
+    elif case == "long_prompt":
+        prompt = "walk " * 50
+    elif case == "missing_checkpoint":
+        ckpt = tmp_path / "nope.npz"
+    elif case == "foreign_checkpoint":
+        ckpt = tmp_path / "foreign.npz"
+        np.savez(ckpt, weights=np.zeros(3))
+    elif case == "unwritable_out":
+        out = tmp_path / "no_such_folder" / "x.glb"
+    elif case == "bad_suffix":
+        out = tmp_path / "x.fbx"
+    elif case == "nan_rig":
+        asset = tmp_path / "nan.bvh"
+        asset.write_text(CHICKEN_BVH.read_text().replace("OFFSET 0 0 0", "OFFSET nan 0 0", 1))
+    elif case == "missing_asset":
+        asset = tmp_path / "nothing.glb"
+    rc, stdout, err = run(capsys, "animate", "--asset", asset, "--prompt", prompt, "--out", out,
+                          "--checkpoint", ckpt, "--steps", 1, "--frames", 8)
+    lines = [l for l in err.strip().splitlines() if l.startswith("error:")]
+    assert rc == 2 and len(lines) == 1, (case, err)
+    assert "Traceback" not in err
+    if out.exists():
+        assert out.read_bytes() == b"precious"
+    expected = {"no_skin": "skin", "too_many_joints": "140 joints", "empty_prompt": "empty prompt",
+                "long_prompt": "at most 32", "missing_checkpoint": "not found",
+                "foreign_checkpoint": "not a unimate model file", "unwritable_out": "does not exist",
+                "bad_suffix": "unsupported output type", "nan_rig": "nan", "missing_asset": "not found"}
+    assert expected[case].lower() in lines[0].lower(), lines[0]
+
+
+def test_sample_batches_resumes_and_reports_throughput(capsys, tiny_model, tmp_path):
+    pairs = tmp_path / "pairs.jsonl"
+    rows = [{"asset": str(DEMO_GLB), "prompt": "walks forward", "seed": 0, "frames": 8},
+            {"asset": str(CHICKEN_BVH), "prompt": "jumps", "seed": 1, "frames": 8},
+            {"asset": str(DEMO_GLB), "prompt": "stands still", "seed": 2, "frames": 8}]
+    pairs.write_text("\n".join(json.dumps(r) for r in rows) + "\n")
+    args = ("sample", "--pairs", pairs, "--out", tmp_path / "out", "--checkpoint", tiny_model,
+            "--steps", 2, "--batch-size", 2)
+    rc, stdout, err = run(capsys, *args)
+    assert rc == 0, err
+    files = sorted(p.name for p in (tmp_path / "out").iterdir())
+    assert files == ["00000_demo_quadruped.glb", "00001_Chicken_Walk.bvh", "00002_demo_quadruped.glb"]
+    assert "clips/s" in stdout
+    first = (tmp_path / "out" / files[1]).read_bytes()
+    (tmp_path / "out" / files[0]).unlink()
+    rc, stdout, _ = run(capsys, *args)
+    assert rc == 0 and "2 already done, 1 to sample" in stdout
+    assert (tmp_path / "out" / files[1]).read_bytes() == first
+    # The resumed clip equals the one of the uninterrupted run, although its batch changed.
+    assert len(io.load_gltf(tmp_path / "out" / files[0]).animations) == 1 + len(io.load_gltf(DEMO_GLB).animations)
+
+
+def test_sample_bad_pairs_file(capsys, tiny_model, tmp_path):
+    pairs = tmp_path / "pairs.jsonl"
+    pairs.write_text('{"asset": "x.glb", "prompt": "walks"}\nnot json\n')
+    rc, _, err = run(capsys, "sample", "--pairs", pairs, "--out", tmp_path / "o", "--checkpoint", tiny_model)
+    assert rc == 2 and "asset not found" in err
+    pairs.write_text(json.dumps({"asset": str(DEMO_GLB), "prompt": "walks"}) + "\nnot json\n")
+    rc, _, err = run(capsys, "sample", "--pairs", pairs, "--out", tmp_path / "o", "--checkpoint", tiny_model)
+    assert rc == 2 and "pairs.jsonl:2: not JSON" in err

@@ -1,0 +1,55 @@
+"""The bundled default model on skeletons it was never trained on (configs/default.py holds out
+the `spider` family and the Blender `.L/.R` naming style): text control and physical sanity.
+
+Figures for more rigs and samples: `python benchmarks/bench_default_model.py` (docs/animate.md).
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from unimate_jax import model_file
+
+
+@pytest.fixture(scope="module")
+def default_animator():
+    from unimate_jax.animate import Animator
+
+    return Animator.load()
+
+
+def test_the_bundled_model_is_small_and_complete():
+    mf = model_file.load()
+    assert model_file.DEFAULT_MODEL.stat().st_size < 30e6
+    assert mf.config.data.text_encoder == "minilm" and mf.config.model.num_frames == 60
+    assert "spider" not in mf.config.data.zoo_families
+    assert "blender" not in mf.config.data.zoo_name_styles
+    assert mf.step > 0
+
+
+@pytest.fixture(scope="module")
+def spider_rows(default_animator):
+    from unimate_jax.eval.held_out import control_table, held_out_rigs
+
+    rigs = held_out_rigs(families=("spider",), styles=("blender",), seen_families=())
+    assert rigs[0].skeleton.names[3].endswith(".L")  # really the held-out naming style
+    return {r["kind"]: r for r in control_table(default_animator, rigs, samples=1)}
+
+
+def test_walk_moves_and_standing_stays(spider_rows):
+    walk, stand = spider_rows["walk"], spider_rows["stand"]
+    assert walk["travel"] >= 0.3, walk
+    assert stand["travel"] < 0.5 * walk["travel"], (walk, stand)
+
+
+def test_jump_lifts_the_root(spider_rows):
+    assert spider_rows["jump"]["lift"] > spider_rows["stand"]["lift"]
+    assert spider_rows["jump"]["lift"] > 0.02
+
+
+def test_every_clip_articulates_stays_above_ground_and_keeps_bones(spider_rows):
+    for row in spider_rows.values():
+        assert row["finite"]
+        assert row["articulation"] > 0.2, row          # degrees per frame: not a frozen pose
+        assert row["worst_penetration"] < 0.02, row    # under 2% of the body height
+        assert row["bone_error"] < 1e-6, row

@@ -1,0 +1,64 @@
+"""Text-control figures of one clip: does it do what the prompt asked, and is it physically sane.
+
+All lengths are in body heights (the rest pose's vertical extent), so rigs of any size and unit
+compare. y is up (the canonical frame; the zoo and glTF are y-up).
+
+- `travel`: horizontal distance of the root from the first to the last frame;
+- `lift`: the root's highest rise above its first-frame height;
+- `articulation`: mean per-frame joint rotation change in degrees (0 for a frozen pose);
+- `penetration`: how far the lowest joint goes below the rest pose's lowest point (the ground);
+- `bone_error`: the largest relative change of a bone length along the clip;
+- `finite`: no NaN or inf anywhere.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+
+@dataclasses.dataclass(frozen=True)
+class ControlFigures:
+    travel: float
+    lift: float
+    articulation: float
+    penetration: float
+    bone_error: float
+    finite: bool
+
+    def as_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+def body_height(skeleton) -> float:
+    """Vertical extent of the rest pose (at least a tiny positive number)."""
+    y = skeleton.rest_positions[:, 1]
+    return max(float(y.max() - y.min()), 1e-9)
+
+
+def control_figures(animation) -> ControlFigures:
+    """The figures of one `Animation` (module docstring), lengths in body heights."""
+    from unimate_jax import kinematics
+
+    skel = animation.skeleton
+    finite = bool(np.isfinite(animation.rotations).all() and np.isfinite(animation.root_positions).all())
+    if not finite:
+        return ControlFigures(np.nan, np.nan, np.nan, np.nan, np.nan, False)
+    h = body_height(skel)
+    pos = kinematics.world_positions(animation)  # (T, J, 3)
+    root = animation.root_positions
+    travel = float(np.linalg.norm(root[-1, [0, 2]] - root[0, [0, 2]])) / h
+    lift = float(max(root[:, 1].max() - root[0, 1], 0.0)) / h
+    q = animation.rotations
+    if q.shape[0] > 1:
+        dots = np.abs(np.sum(q[1:] * q[:-1], axis=-1)).clip(0.0, 1.0)
+        articulation = float(np.degrees(2 * np.arccos(dots)).mean())
+    else:
+        articulation = 0.0
+    ground = float(skel.rest_positions[:, 1].min())
+    penetration = float(max(ground - pos[..., 1].min(), 0.0)) / h
+    rest_len = skel.bone_lengths[1:]
+    bones = np.linalg.norm(pos[:, 1:] - pos[:, skel.parents[1:]], axis=-1)
+    ok = rest_len > 1e-9
+    bone_error = float(np.abs(bones[:, ok] / rest_len[ok] - 1.0).max()) if ok.any() else 0.0
+    return ControlFigures(travel, lift, articulation, penetration, bone_error, True)
