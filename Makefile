@@ -17,8 +17,11 @@ $(VENV)/.installed: pyproject.toml | $(BIN)/activate
 
 setup: $(VENV)/.installed
 
+# The main job: animate the bundled skinned demo rig with the bundled default model.
 demo: setup
-	$(BIN)/unimate inspect unimate_jax/assets/truebones_chicken/Chicken_Walk.bvh
+	mkdir -p out
+	$(BIN)/unimate animate --asset unimate_jax/assets/demo_quadruped.glb \
+		--prompt "a fox walks forward" --out out/demo.glb --preview out/demo.gif
 
 test: setup
 	$(BIN)/python -m pytest
@@ -28,6 +31,7 @@ test-slow: setup
 
 bench: setup
 	$(BIN)/python benchmarks/bench_model.py --config configs/tiny.py
+	$(BIN)/python benchmarks/bench_animate.py
 
 clean:
-	rm -rf $(VENV) .pytest_cache
+	rm -rf $(VENV) .pytest_cache out

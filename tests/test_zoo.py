@@ -206,3 +206,50 @@ def test_cli_main(tmp_path, capsys):
                      "--frames", "8"]) == 0
     assert "wrote 2 clips" in capsys.readouterr().out
     assert len(list(tmp_path.rglob("*.bvh"))) == 2
+
+
+@pytest.mark.parametrize("family", zoo.FAMILIES)
+def test_naming_styles_respell_names_but_keep_what_the_rules_read(family):
+    """Every style (but 'unnamed') standardises to the builder names' labels and facing pair."""
+    from unimate_jax import motion, names
+
+    base = zoo.make_rig(family, np.random.default_rng(5))
+    std = names.standardize(base.skeleton.names)
+    pair = names.facing_pair(std, base.skeleton.names)
+    for style in zoo.NAME_STYLES:
+        rig = zoo.restyle(base, style)
+        raw = rig.skeleton.names
+        assert rig.style == style and len(set(raw)) == len(raw)
+        np.testing.assert_array_equal(rig.skeleton.parents, base.skeleton.parents)
+        if style == "unnamed":
+            assert raw[0] == "Bone" and raw[1] == "Bone.001"
+            continue
+        # Object parts have labels outside the vocabulary; Mixamo's aliases ('LeftLeg' is a shin)
+        # are a humanoid convention, so only a biped keeps every label under them.
+        if family not in ("robot_arm", "desk_lamp") and (style != "mixamo" or family == "biped"):
+            # Conventions may refine a label (3ds Max 'Finger0' is a thumb), never change most.
+            same = np.mean([a == b for a, b in zip(names.standardize(raw), std)])
+            assert same >= 0.9, (style, same)
+        # The facing pair may pick another mirrored part; the facing direction must not change.
+        got = names.facing_pair(names.standardize(raw), raw)
+        rest = base.skeleton.rest_positions
+        want, have = motion.pair_direction(rest, pair), motion.pair_direction(rest, got)
+        if not want.any():
+            assert not have.any(), style
+        else:
+            cos = want @ have / (np.linalg.norm(want) * np.linalg.norm(have) + 1e-12)
+            assert cos > 0.99, (style, got)
+
+
+def test_make_zoo_draws_styles_per_skeleton(tmp_path):
+    summary = zoo.make_zoo(tmp_path, families=["biped"], clips_per_family=8, frames=4,
+                           skeletons_per_family=8, name_styles=("blender", "unreal", "mixamo"))
+    styles = {c["skeleton"]: c["style"] for c in summary.clips}
+    assert set(styles.values()) <= {"blender", "unreal", "mixamo"} and len(set(styles.values())) > 1
+    with pytest.raises(zoo.ZooError, match="unknown naming style"):
+        zoo.make_zoo(tmp_path / "x", families=["biped"], name_styles=("klingon",))
+    from unimate_jax.io import load_bvh
+
+    first = summary.clips[0]
+    names_in_file = load_bvh(tmp_path / first["path"]).skeleton.names
+    assert {"blender": ".L", "unreal": "_l", "mixamo": "mixamorig:"}[first["style"]] in "".join(names_in_file)
