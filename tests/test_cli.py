@@ -65,3 +65,18 @@ def test_missing_file_and_unknown_command(tmp_path):
     assert out.returncode == 2 and "Traceback" not in out.stderr and "missing.bvh" in out.stderr
     out = run_cli("frobnicate")
     assert out.returncode == 2 and "unknown command" in out.stderr
+
+
+@pytest.mark.parametrize("args", [["inspect"], ["animate", "--asset", "x.glb"], ["sample"],
+                                  ["export", "--workdir", "w"], ["inspect", ASSET, "--frobnicate"]])
+def test_argument_errors_are_one_line_with_exit_code_2(args):
+    from unimate_jax.cli import main
+
+    import contextlib
+    import io as stdio
+
+    err = stdio.StringIO()
+    with contextlib.redirect_stderr(err):
+        rc = main([str(a) for a in args])
+    lines = err.getvalue().strip().splitlines()
+    assert rc == 2 and len(lines) == 1 and lines[0].startswith("error: unimate "), lines

@@ -78,6 +78,14 @@ def inspect_main(argv: list[str]) -> int:
     return 0
 
 
+class UsageError(UnimateError):
+    """Bad command-line arguments (argparse's complaint, as one line)."""
+
+
+def _raise_usage_error(parser: argparse.ArgumentParser, message: str):
+    raise UsageError(f"{parser.prog}: {message} (see {parser.prog} --help)")
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or argv[0] in ("-h", "--help", "help"):
@@ -91,6 +99,10 @@ def main(argv: list[str] | None = None) -> int:
     if name not in COMMANDS:
         print(f"error: unknown command {name!r}; choose from {', '.join(COMMANDS)}", file=sys.stderr)
         return 2
+    # argparse prints two lines (usage + error) and exits; every subcommand's parser reports a
+    # bad argument as one `error:` line with exit code 2 instead.
+    default_error = argparse.ArgumentParser.error
+    argparse.ArgumentParser.error = _raise_usage_error
     try:
         if name == "inspect":
             return inspect_main(rest) or 0
@@ -111,6 +123,8 @@ def main(argv: list[str] | None = None) -> int:
         where = f": {e.filename}" if getattr(e, "filename", None) else ""
         print(f"error: {e.strerror or e}{where}", file=sys.stderr)
         return 2
+    finally:
+        argparse.ArgumentParser.error = default_error
 
 if __name__ == "__main__":
     sys.exit(main())
