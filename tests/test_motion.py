@@ -377,3 +377,22 @@ def test_stats_json_round_trip(tmp_path, feature_set):
         motion.FeatureStats.from_dict(d)
     with pytest.raises(motion.MotionError, match="not found"):
         motion.FeatureStats.load(tmp_path / "missing.json")
+
+
+def test_root_trajectory_modes_agree_on_encoded_clips_and_differ_on_jitter(random_animation):
+    from unimate_jax import motion
+
+    anim = random_animation(4, num_joints=6, num_frames=12)
+    feats = motion.encode(anim)
+    ref = motion.root_trajectory(feats, "position")
+    for mode in ("velocity", "hybrid"):
+        np.testing.assert_allclose(motion.root_trajectory(feats, mode), ref, atol=1e-9)
+    noisy = feats.copy()
+    noisy[1:, 0, 0:3] += 0.5 * np.random.default_rng(0).standard_normal((11, 3))  # jittery positions
+    smooth = motion.root_trajectory(noisy, "velocity")
+    np.testing.assert_allclose(smooth, ref, atol=1e-9)  # velocities untouched -> clean path
+    hybrid = motion.root_trajectory(noisy, "hybrid")
+    np.testing.assert_allclose(hybrid[:, [0, 2]], ref[:, [0, 2]], atol=1e-9)
+    np.testing.assert_allclose(hybrid[:, 1], noisy[:, 0, 1])
+    with pytest.raises(motion.MotionError, match="unknown root trajectory"):
+        motion.root_trajectory(feats, "spline")

@@ -101,10 +101,11 @@ class Animator:
 
     Attributes:
       model_file: the `model_file.ModelFile` (EMA params, stats, config).
+      root_trajectory: "position" | "velocity" | "hybrid" (`motion.root_trajectory`).
       timings: seconds per stage of the last call (rig, text, compile, sample, decode).
     """
 
-    def __init__(self, model_file, *, compilation_cache: bool = True):
+    def __init__(self, model_file, *, compilation_cache: bool = True, root_trajectory=None):
         import jax
 
         from unimate_jax.model.tadit import TADiT
@@ -121,6 +122,8 @@ class Animator:
         self._compiled: dict = {}
         self._text = None
         self.timings: dict[str, float] = {}
+        # How decoding builds the root path (`motion.root_trajectory`); see docs/animate.md.
+        self.root_trajectory = root_trajectory or self.config.sampling.get("root_trajectory", "position")
 
     @classmethod
     def load(cls, checkpoint=None, **kw) -> "Animator":
@@ -274,8 +277,8 @@ class Animator:
         feats = self.stats.denormalize(x[:, : rig.num_joints].astype(np.float64))
         if not np.all(np.isfinite(feats)):
             raise AnimateError("the model produced non-finite values (damaged checkpoint?)")
-        anim = motion.decode(feats, rig.canonical_skeleton, fps=30.0,
-                             name=request.prompt[:64])
+        anim = motion.decode(feats, rig.canonical_skeleton, fps=30.0, name=request.prompt[:64],
+                             root=self.root_trajectory)
         return rig.canonical.to_source(anim, skeleton=rig.skeleton)
 
     def animate(self, asset, prompts, *, frames=None, seed: int = 0, steps=None, cfg=None,

@@ -31,8 +31,10 @@ Features (`encode`), per frame t and joint j, m = [p (3), r (6), v (3)]:
 the skeleton offsets); non-root p and v are redundant and serve the model and its losses.
 
 Paper note: the inference paragraph of the appendix speaks of "integrating the yaw-canonical root
-velocities", while Sec. 3.1 says the root keeps its global position; we follow Sec. 3.1 (the root
-feature is the global position, so decoding needs no integration and cannot drift).
+velocities", while Sec. 3.1 says the root keeps its global position; we follow Sec. 3.1 for the
+feature (the root feature is the global position, so decoding an encoded clip needs no
+integration and cannot drift), and `root_trajectory` offers both readings for generated clips
+("position", "velocity", or "hybrid": x/z integrated, y from the position channel).
 """
 from __future__ import annotations
 
@@ -341,8 +343,35 @@ def _check_features(features, num_joints: int | None = None):
         raise MotionError(f"motion features have shape {shape}, expected {want}")
 
 
-def decode(features, skeleton: Skeleton, fps: float = 30.0, name: str = "") -> Animation:
-    """(T, J, 12) features -> `Animation`: 6-D rotations (re-orthonormalised) + root positions."""
+ROOT_TRAJECTORIES = ("position", "velocity", "hybrid")
+
+
+def root_trajectory(features, mode: str = "position") -> np.ndarray:
+    """(T, 3) root positions from (T, J, 12) features.
+
+    "position": the root's global position channels (Sec. 3.1; exact on encoded clips).
+    "velocity": frame 0's position plus the running sum of the root velocity channels (the
+      appendix's inference paragraph); for generated clips it is smooth where the positions jitter.
+    "hybrid": horizontal (x, z) from the velocities, height (y) from the positions, so a
+      trajectory cannot drift vertically through the ground.
+    The three agree on encoded clips (velocities are differences of positions).
+    """
+    f = np.asarray(features, dtype=np.float64)
+    pos = f[:, 0, POS].copy()
+    if mode == "position":
+        return pos
+    if mode not in ROOT_TRAJECTORIES:
+        raise MotionError(f"unknown root trajectory {mode!r}; expected one of {', '.join(ROOT_TRAJECTORIES)}")
+    integrated = pos[0] + np.concatenate([np.zeros((1, 3)), np.cumsum(f[:-1, 0, VEL], axis=0)])
+    if mode == "hybrid":
+        integrated[:, 1] = pos[:, 1]
+    return integrated
+
+
+def decode(features, skeleton: Skeleton, fps: float = 30.0, name: str = "",
+           root: str = "position") -> Animation:
+    """(T, J, 12) features -> `Animation`: 6-D rotations (re-orthonormalised) + root positions
+    (`root_trajectory(features, root)`)."""
     features = np.asarray(features, dtype=np.float64)
     _check_features(features, skeleton.num_joints)
     if features.ndim != 3:
@@ -350,7 +379,7 @@ def decode(features, skeleton: Skeleton, fps: float = 30.0, name: str = "") -> A
     if not np.all(np.isfinite(features)):
         raise MotionError("motion features contain NaN or inf")
     rots = rot.rot6d_to_quat(features[..., ROT])
-    return Animation(skeleton, rots, features[:, 0, POS].copy(), fps, None, name)
+    return Animation(skeleton, rots, root_trajectory(features, root), fps, None, name)
 
 
 def features_to_positions(features, parents, offsets):
