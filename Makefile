@@ -26,12 +26,15 @@ demo: setup
 test: setup
 	$(BIN)/python -m pytest
 
+# The checks marked slow (kept out of `make test`). pytest exits 5 when it collects nothing;
+# that is "no slow checks here", not a failure, so only other non-zero codes fail the target.
 test-slow: setup
-	$(BIN)/python -m pytest -m slow
+	$(BIN)/python -m pytest -m slow; rc=$$?; if [ $$rc -eq 5 ]; then echo "no tests are marked slow"; else exit $$rc; fi
 
 bench: setup
 	$(BIN)/python benchmarks/bench_model.py --config configs/tiny.py
 	$(BIN)/python benchmarks/bench_animate.py
+	$(BIN)/python benchmarks/bench_io.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache out

@@ -1,15 +1,16 @@
 #!/usr/bin/env python
 """Runs one training job as K local CPU processes (jax.distributed + gloo collectives).
 
-  python launch/local_multiprocess.py --num_processes 2 [--devices_per_process 1] \\
+  python launch/local_multiprocess.py --num-processes 2 [--devices-per-process 1] \\
       -- --config configs/tiny.py --workdir /tmp/mp --steps 4
 
-Process i runs `launch/train.py <args> --coordinator_address 127.0.0.1:PORT --num_processes K
---process_id i` with `XLA_FLAGS=--xla_force_host_platform_device_count=<devices_per_process>`
+Process i runs `launch/train.py <args> --coordinator-address 127.0.0.1:PORT --num-processes K
+--process-id i` with `XLA_FLAGS=--xla_force_host_platform_device_count=<devices-per-process>`
 (other XLA_FLAGS are kept) and JAX_PLATFORMS=cpu. Process 0 prints to this terminal; the others log to
 `<workdir>/process_<i>.log`. If any process fails, the others are stopped and the first
-non-zero exit code is returned. This is a test harness for the multi-host code path (the same
-code runs under SLURM with one process per node).
+non-zero exit code is returned. The snake_case spellings of earlier versions
+(`--num_processes`, `--devices_per_process`) still work. This is a test harness for the
+multi-host code path (the same code runs under SLURM with one process per node).
 """
 from __future__ import annotations
 
@@ -41,8 +42,10 @@ def _workdir(train_args: list[str]) -> pathlib.Path | None:
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--num_processes", type=int, default=2)
-    p.add_argument("--devices_per_process", type=int, default=1)
+    # Kebab-case like `unimate`'s flags; the old snake_case spellings stay accepted.
+    p.add_argument("--num-processes", "--num_processes", dest="num_processes", type=int, default=2)
+    p.add_argument("--devices-per-process", "--devices_per_process", dest="devices_per_process",
+                   type=int, default=1)
     p.add_argument("--port", type=int, default=0, help="coordinator port (0 = pick a free one)")
     p.add_argument("train_args", nargs=argparse.REMAINDER, help="-- then the flags of launch/train.py")
     args = p.parse_args(argv)
@@ -60,8 +63,8 @@ def main(argv=None) -> int:
     env = dict(os.environ, JAX_PLATFORMS="cpu", XLA_FLAGS=" ".join(flags))
     procs, logs = [], []
     for i in range(args.num_processes):
-        cmd = [sys.executable, str(TRAIN), *train_args, "--coordinator_address", address,
-               "--num_processes", str(args.num_processes), "--process_id", str(i)]
+        cmd = [sys.executable, str(TRAIN), *train_args, "--coordinator-address", address,
+               "--num-processes", str(args.num_processes), "--process-id", str(i)]
         out = None
         if i:
             out = open(workdir / f"process_{i}.log", "w")

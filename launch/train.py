@@ -3,7 +3,7 @@
 
   python launch/train.py --config configs/tiny.py --workdir /tmp/run --steps 20
   python launch/train.py --config configs/paper.py:bf16 --workdir W --data DIR \\
-      [--coordinator_address host:port --num_processes N --process_id i]
+      [--coordinator-address host:port --num-processes N --process-id i]
 
 Same flags as `unimate train` (see `--help`); errors print as one line with exit code 2.
 """

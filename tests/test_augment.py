@@ -6,6 +6,8 @@ from unimate_jax import rotations
 from unimate_jax.data import augment as aug
 from unimate_jax.skeleton import Skeleton, descriptors
 
+from conftest import CHICKEN_BVH
+
 
 def _random_rotations(rng, t, j, scale=0.6):
     return rotations.axis_angle_to_quat(rng.normal(scale=scale, size=(t, j, 3)))
@@ -241,7 +243,7 @@ def chicken_record():
     from unimate_jax.data.shards import ClipRecord
     from unimate_jax.io.bvh import load_bvh
 
-    anim = load_bvh("/work/shared/data/truebones_chicken/Chicken_Walk.bvh")
+    anim = load_bvh(CHICKEN_BVH)  # the bundled clip: no ../shared needed
     raw = list(anim.skeleton.names)
     std = tuple(names.standardize(raw))
     can = motion.canonicalize(anim, names.facing_pair(list(std), raw))

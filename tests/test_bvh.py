@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import os
-import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -144,19 +144,6 @@ def test_chicken_round_trip(clip, chicken_dir, tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["out.bvh"]  # no temp file left
 
 
-def test_parse_speed(chicken_dir):
-    path = chicken_dir / "Chicken_EggLaying.bvh"
-    assert path.stat().st_size > 400_000
-    best = min(_timed(load_bvh, path) for _ in range(2))
-    assert best < 0.5, f"parsing took {best:.3f} s"
-
-
-def _timed(fn, *args):
-    t0 = time.perf_counter()
-    fn(*args)
-    return time.perf_counter() - t0
-
-
 @pytest.mark.parametrize("seed", range(6))
 def test_random_tree_round_trip(seed, random_animation, tmp_path):
     rng = np.random.default_rng(100 + seed)
@@ -233,8 +220,11 @@ BAD = [
      _motion_line(0)),
     ("long frame", lambda s: s.replace("6 16 26\n", "6 16 26 1\n"), "frame 1 has 16 values",
      _motion_line(1)),
-    ("truncated", lambda s: s.replace("Frames: 2", "Frames: 3"), "truncated MOTION: 3 frames declared, 2 found",
-     _motion_line(1)),
+    ("cut mid-line", lambda s: s[:s.rindex("41 51")], "frame 1 has 9 values, expected 15", _motion_line(1)),
+    ("no motion lines", lambda s: s[:s.index("0.5 1.5 2.5 10")], "truncated MOTION: 2 frames declared, none found",
+     _motion_line(0) - 1),
+    ("extra non-numeric line", lambda s: s + "x " * 15 + "\n", "non-numeric value 'x' in frame 2",
+     _motion_line(2)),
     ("non-numeric value", lambda s: s.replace("40 50 60", "40 fifty 60"), "non-numeric value 'fifty' in frame 0",
      _motion_line(0)),
     ("nan", lambda s: s.replace("41 51 61", "41 nan 61"), "non-finite value 'nan' in frame 1", _motion_line(1)),
@@ -256,8 +246,10 @@ BAD = [
 @pytest.mark.parametrize("desc,transform,fragment,line", BAD, ids=[b[0] for b in BAD])
 def test_malformed_input(desc, transform, fragment, line, tmp_path):
     path = _write(tmp_path, transform(SMALL))
-    with pytest.raises(BVHError) as info:
-        load_bvh(path)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # refused outright, never "read with a warning" first
+        with pytest.raises(BVHError) as info:
+            load_bvh(path)
     msg = str(info.value)
     assert isinstance(info.value, FormatError) and isinstance(info.value, UnimateError)
     assert msg.startswith(f"{path}:"), msg
@@ -265,6 +257,25 @@ def test_malformed_input(desc, transform, fragment, line, tmp_path):
     if line is not None:
         assert msg.startswith(f"{path}:{line}: "), msg
     assert "\n" not in msg
+
+
+@pytest.mark.parametrize("declared", [1, 3, 5])
+def test_frame_count_off_from_the_motion_lines_reads_the_lines_with_a_warning(declared, tmp_path):
+    """Real exporters often write `Frames:` one off from the lines they hold (one more complete
+    line, or one fewer): read the complete lines that are there, as Blender's importer does."""
+    path = _write(tmp_path, SMALL.replace("Frames: 2", f"Frames: {declared}"))
+    with pytest.warns(UserWarning, match=f"Frames: {declared} declared but 2 complete motion lines"):
+        anim = load_bvh(path)
+    assert anim.num_frames == 2
+    np.testing.assert_allclose(anim.root_positions, [[0.5, 1.5, 2.5], [0.6, 1.6, 2.6]])
+    ref = load_bvh(_write(tmp_path, SMALL, "ref.bvh"))
+    np.testing.assert_array_equal(anim.rotations, ref.rotations)
+
+
+def test_matching_frame_count_gives_no_warning(tmp_path):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert load_bvh(_write(tmp_path, SMALL)).num_frames == 2
 
 
 def test_crlf_and_tabs(tmp_path):

@@ -6,7 +6,8 @@ import sys
 
 import pytest
 
-ASSET = pathlib.Path(__file__).resolve().parents[1] / "unimate_jax" / "assets" / "truebones_chicken" / "Chicken_Walk.bvh"
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+ASSET = ROOT / "unimate_jax" / "assets" / "truebones_chicken" / "Chicken_Walk.bvh"
 
 
 def run_cli(*args, cwd=None):
@@ -80,3 +81,122 @@ def test_argument_errors_are_one_line_with_exit_code_2(args):
         rc = main([str(a) for a in args])
     lines = err.getvalue().strip().splitlines()
     assert rc == 2 and len(lines) == 1 and lines[0].startswith("error: unimate "), lines
+
+
+def _main_one_line(args):
+    """(exit code, stderr lines, stdout) of `unimate ARGS` run in this process."""
+    import contextlib
+    import io as stdio
+
+    from unimate_jax.cli import main
+
+    err, out = stdio.StringIO(), stdio.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(out):
+        rc = main([str(a) for a in args])
+    return rc, err.getvalue().strip().splitlines(), out.getvalue()
+
+
+def test_model_info_counts_params_and_flops():
+    out = run_cli("model-info", "--config", "configs/tiny.py", "--frames", "8", "--joints", "10", "--json",
+                  cwd=ROOT)
+    assert out.returncode == 0, out.stderr
+    info = json.loads(out.stdout)
+    assert (info["batch"], info["frames"], info["joints"]) == (1, 8, 16)  # 10 joints -> bucket 16
+    import jax
+    import numpy as np
+
+    from unimate_jax.config_loading import load_config
+    from unimate_jax.model.tadit import TADiT, param_shapes
+
+    shapes = param_shapes(TADiT(load_config(str(ROOT / "configs/tiny.py")).model))
+    assert info["params"] == sum(int(np.prod(x.shape)) for x in jax.tree.leaves(shapes))
+    assert info["flops"] > 0
+    text = run_cli("model-info", "--config", "configs/tiny.py", "--frames", "8", cwd=ROOT)
+    assert text.returncode == 0 and f"params: {info['params']:,}" in text.stdout
+
+
+def test_model_info_bad_config_is_one_line(tmp_path):
+    rc, lines, _ = _main_one_line(["model-info", "--config", tmp_path / "nope.py"])
+    assert rc == 2 and len(lines) == 1 and lines[0].startswith("error: config file not found")
+
+
+def test_bad_curation_variant_is_one_line(tmp_path):
+    """configs/curation.py raises ValueError on an unknown variant: one line, no traceback."""
+    rc, lines, _ = _main_one_line(["preprocess", ASSET, "--out", tmp_path / "out",
+                                   "--config", ROOT / "configs/curation.py:stric"])
+    assert rc == 2 and len(lines) == 1, lines
+    assert lines[0].startswith("error: config ") and "unknown curation variant 'stric'" in lines[0]
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("where", ["existing file", "through a file"])
+def test_zoo_out_onto_or_through_a_file_is_one_line(tmp_path, where):
+    blocker = tmp_path / "taken"
+    blocker.write_text("not a folder")
+    out = blocker if where == "existing file" else blocker / "zoo"
+    rc, lines, _ = _main_one_line(["zoo", "--out", out, "--families", "snake", "--clips-per-family", "1"])
+    assert rc == 2 and len(lines) == 1 and lines[0].startswith("error: ") and "taken" in lines[0], lines
+    assert blocker.read_text() == "not a folder"
+
+
+@pytest.mark.parametrize("override, message", [
+    ("model.num_heads=3", "not divisible by num_heads=3"),
+    ("model.attention_impl=foo", "model.attention_impl is 'foo'; expected one of xla, fused"),
+    ("model.d_model=34", "per-head dim 17 must be even"),  # 2 heads of 17: no RoPE pairs
+])
+def test_train_validates_the_model_after_set_overrides(tmp_path, override, message):
+    """An impossible `--set` is one `error:` line before any data or model is built."""
+    rc, lines, _ = _main_one_line(["train", "--config", ROOT / "configs/tiny.py",
+                                   "--workdir", tmp_path / "w", "--set", override])
+    assert rc == 2 and len(lines) == 1 and lines[0].startswith("error: "), lines
+    assert message in lines[0], lines
+    assert not (tmp_path / "w").exists()
+
+
+def test_multi_word_flags_are_kebab_case_with_the_snake_case_alias():
+    from unimate_jax.train import loop
+
+    parser = loop.build_parser()
+    base = ["--config", "c.py", "--workdir", "w"]
+    new = parser.parse_args(base + ["--coordinator-address", "h:1", "--num-processes", "2", "--process-id", "1"])
+    old = parser.parse_args(base + ["--coordinator_address", "h:1", "--num_processes", "2", "--process_id", "1"])
+    assert vars(new) == vars(old)
+    assert (new.coordinator_address, new.num_processes, new.process_id) == ("h:1", 2, 1)
+    # every multi-word flag of every `unimate` command is kebab-case first
+    import importlib
+
+    from unimate_jax.cli import COMMANDS
+    for name, (target, _) in COMMANDS.items():
+        module_name, _, func = target.partition(":")
+        for flag in _long_flags(importlib.import_module(module_name), func or "main", name):
+            assert "_" not in flag, f"unimate {name}: {flag}"
+
+
+def _long_flags(module, func, name):
+    """The first long spelling of each option of `unimate NAME` (parsers built by calling
+    `--help` with argparse patched to record them)."""
+    import argparse
+    import contextlib
+    import io as stdio
+
+    seen = []
+    original = argparse.ArgumentParser.parse_args
+
+    def record(self, args=None, namespace=None):
+        for action in self._actions:
+            longs = [o for o in action.option_strings if o.startswith("--")]
+            if longs and longs[0] != "--help":
+                seen.append(longs[0])
+        raise SystemExit(0)
+
+    argparse.ArgumentParser.parse_args = record
+    try:
+        with contextlib.redirect_stdout(stdio.StringIO()), pytest.raises(SystemExit):
+            if name == "inspect":
+                from unimate_jax.cli import inspect_main
+                inspect_main(["--help"])
+            else:
+                getattr(module, func)(["--help"])
+    finally:
+        argparse.ArgumentParser.parse_args = original
+    return seen

@@ -51,3 +51,29 @@ def test_missing_or_broken_config(tmp_path):
     empty.write_text("x = 1\n")
     with pytest.raises(ConfigError, match="no get_config"):
         load_config(str(empty))
+
+
+def test_error_inside_get_config_is_a_config_error(tmp_path):
+    """A config's own complaint (configs/curation.py raises ValueError for an unknown variant)
+    is a ConfigError naming the spec, which the CLI prints as one line."""
+    cfg = tmp_path / "variants.py"
+    cfg.write_text("def get_config(arg=''):\n    raise ValueError(f'unknown variant {arg!r}')\n")
+    with pytest.raises(ConfigError, match=r"variants\.py:nope: ValueError: unknown variant 'nope'"):
+        load_config(f"{cfg}:nope")
+
+
+def test_one_config_error_class():
+    from unimate_jax import errors
+    from unimate_jax.model import config as model_config
+    from unimate_jax.train import config as train_config
+
+    assert ConfigError is errors.ConfigError is model_config.ConfigError is train_config.TrainConfigError
+    assert issubclass(ConfigError, errors.UnimateError) and issubclass(ConfigError, ValueError)
+    # one integer-token parser for the model and the train variants
+    config = train_config.add_sections(model_config.base_config())
+    for variant, message in (("frames=x", "frames=N needs an integer, got 'x'"),
+                             ("batch=x", "batch=N needs an integer, got 'x'")):
+        with pytest.raises(ConfigError, match=message):
+            model_config.apply_variants(config, variant, train_config.TRAIN_VARIANTS)
+    model_config.apply_variants(config, "batch=16,blocks=3", train_config.TRAIN_VARIANTS)
+    assert (config.train.batch_size, config.model.num_blocks) == (16, 3)

@@ -228,3 +228,39 @@ def test_cli_errors_and_config_variants(tmp_path, capsys, sources):
     assert "static" in out and "wrote" in out
     with pytest.raises(curation.CurationError, match="unknown curation config key"):
         curation.preprocess([src], tmp_path / "p", {"static_treshold": 1.0})
+
+
+def test_a_reader_bug_is_not_filed_as_a_corrupt_file(tmp_path, monkeypatch, sources):
+    """Bad files (FormatError, OSError) are reported and skipped; any other exception from a
+    reader is a bug in this package and propagates instead of reading "corrupt file"."""
+    from unimate_jax import io
+
+    src = sources / "zoo" / "snake_0"
+
+    def buggy(path):
+        raise TypeError("unsupported operand")
+
+    monkeypatch.setattr(io, "load", buggy)
+    with pytest.raises(TypeError, match="unsupported operand"):
+        curation.preprocess([src], tmp_path / "out")
+
+    def unreadable(path):
+        raise PermissionError(13, "Permission denied", str(path))
+
+    monkeypatch.setattr(io, "load", unreadable)
+    with pytest.raises(curation.CurationError, match="no clip survived"):
+        curation.preprocess([src], tmp_path / "out2")
+    report = json.loads((tmp_path / "out2" / "report.json").read_text())
+    assert all(f["status"] == "skipped" and "Permission denied" in f["reason"] for f in report["files"])
+
+
+def test_skin_joint_count_reads_the_json_only(tmp_path):
+    from unimate_jax.io.errors import GLTFError
+    from unimate_jax.io.gltf import skin_joint_count
+
+    doc = {"asset": {"version": "2.0"}, "skins": [{"joints": [1, 2, 3]}, {"joints": [3, 4]}]}
+    (tmp_path / "a.gltf").write_text(json.dumps(doc))
+    assert skin_joint_count(tmp_path / "a.gltf") == 4  # distinct nodes over both skins
+    (tmp_path / "b.gltf").write_text(json.dumps({"skins": [{"joints": "x"}]}))
+    with pytest.raises(GLTFError, match="malformed skins"):
+        skin_joint_count(tmp_path / "b.gltf")

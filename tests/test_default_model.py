@@ -53,3 +53,16 @@ def test_every_clip_articulates_stays_above_ground_and_keeps_bones(spider_rows):
         assert row["articulation"] > 0.2, row          # degrees per frame: not a frozen pose
         assert row["worst_penetration"] < 0.02, row    # under 2% of the body height
         assert row["bone_error"] < 1e-6, row
+
+
+@pytest.mark.slow
+def test_held_out_naming_styles_on_seen_families(default_animator):
+    """Biped, quadruped and bird rigs spelled in the held-out Blender style and as unnamed
+    `Bone.001` chains (the figures of docs/animate.md come from the benchmark's larger run)."""
+    from unimate_jax.eval.held_out import control_table, held_out_rigs, summarize
+
+    rigs = held_out_rigs(families=(), styles=("blender", "unnamed"))
+    for s in summarize(control_table(default_animator, rigs, samples=1)):
+        assert s["finite"] and s["bone_error"] < 1e-6, s
+        if s["family"] in ("biped", "quadruped") and s["style"] == "blender":
+            assert s["walk_travel"] >= 0.3 and s["stand_travel"] < 0.5 * s["walk_travel"], s

@@ -136,7 +136,6 @@ def test_single_joint():
 
 
 def test_jnp_path_jit_grad(case):
-    pytest.importorskip("jax")
     import jax
     import jax.numpy as jnp
 
@@ -170,7 +169,6 @@ def test_jnp_path_jit_grad(case):
 
 def test_jnp_deep_chain_matches_numpy():
     # A chain of 20 plus a side branch: many pointer-doubling steps and uneven depths.
-    pytest.importorskip("jax")
     import jax.numpy as jnp
 
     parents = np.array([0] + list(range(20)) + [3, 21])
@@ -187,7 +185,6 @@ def test_jnp_deep_chain_matches_numpy():
 
 def test_linear_blend_skinning_matches_asset_deform(random_animation):
     """numpy and jitted jnp LBS equal `RiggedAsset.deform` (4 influences, translation channels)."""
-    pytest.importorskip("jax")
     import jax
     import jax.numpy as jnp
 

@@ -1,5 +1,4 @@
 """Resampling, canonicalisation, 12-D features (encode/decode) and dataset statistics."""
-import collections
 import json
 import math
 import os
@@ -12,14 +11,13 @@ from unimate_jax import kinematics as kin
 from unimate_jax import motion
 from unimate_jax import rotations as rot
 from unimate_jax.animation import Animation
+from unimate_jax.names import FacingPair
 from unimate_jax.skeleton import Skeleton
 
-try:  # the names helper may land later; the motion code only reads these attributes
-    from unimate_jax.names import FacingPair
-except ImportError:  # pragma: no cover
-    FacingPair = collections.namedtuple("FacingPair", "right left source body_axis")
+from conftest import CHICKEN_BVH
 
-DATA = "/work/shared/data/truebones_chicken"
+# The bundled clips (unimate_jax/assets/truebones_chicken): the tests run in any clone.
+DATA = CHICKEN_BVH.parent
 
 
 def pair(right, left, body_axis=False):
@@ -265,7 +263,6 @@ def test_decode_errors(clip):
 
 
 def test_features_to_positions_jnp(clip):
-    pytest.importorskip("jax")
     import jax
     import jax.numpy as jnp
 
@@ -280,12 +277,10 @@ def test_features_to_positions_jnp(clip):
 
 
 def test_chicken_round_trip():
-    io = pytest.importorskip("unimate_jax.io")
-    if not hasattr(io, "load_bvh"):
-        pytest.skip("unimate_jax.io.load_bvh not available yet")
-    pytest.importorskip("unimate_jax.names")  # facing pairs come from the joint names
+    from unimate_jax import io
+
     for fname in ("Chicken_Walk.bvh", "Chicken_IdlePecking.bvh"):
-        anim = io.load_bvh(os.path.join(DATA, fname))
+        anim = io.load_bvh(DATA / fname)
         can = motion.canonicalize(anim)  # facing from the joint names
         pos = kin.world_positions(can.animation)
         np.testing.assert_allclose(pos[0, 0, [0, 2]], 0.0, atol=1e-9)
@@ -342,7 +337,6 @@ def test_normalize_round_trip_and_mask(feature_set):
 
 
 def test_normalize_jnp(feature_set):
-    pytest.importorskip("jax")
     import jax
     import jax.numpy as jnp
 

@@ -1,7 +1,6 @@
 """Joint-name standardisation and facing-pair rules (paper appendix; unimate_jax.names)."""
 import random
 import re
-from pathlib import Path
 
 import pytest
 
@@ -10,7 +9,7 @@ from unimate_jax.errors import UnimateError
 from unimate_jax.names import (BONE_INDEX, PRIORITY, VOCABULARY, FacingPair, JointNameError,
                                facing_pair, name_index, standardize)
 
-CHICKEN = Path("/work/shared/data/truebones_chicken/Chicken_Walk.bvh")
+from conftest import CHICKEN_BVH as CHICKEN  # bundled with the package: no ../shared needed
 
 # Every example of the standardisation prompt (EXAMPLES, OBJAVERSE, the rules' inline examples,
 # ALIASES & TYPOS, rule 9), composed labels, and Truebones chicken names.

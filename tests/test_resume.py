@@ -89,8 +89,9 @@ def test_kill_and_restart_reproduces_uninterrupted_run(runs):
                                    err_msg=f"resumed from {resumed_from}")
     full = {r["step"]: r["loss"] for r in map(json.loads, (runs["full"] / "metrics.jsonl").read_text().splitlines())}
     recs = [json.loads(l) for l in (runs["killed"] / "metrics.jsonl").read_text().splitlines()]
-    after = [r for r in recs if r["step"] > resumed_from][-(STEPS - resumed_from):]
-    assert [r["step"] for r in after] == list(range(resumed_from + 1, STEPS + 1))
+    # records logged after the resumed checkpoint were dropped on resume: each step once
+    assert [r["step"] for r in recs] == list(range(1, STEPS + 1))
+    after = [r for r in recs if r["step"] > resumed_from]
     np.testing.assert_allclose([r["loss"] for r in after], [full[r["step"]] for r in after], rtol=1e-6)
 
 
@@ -172,7 +173,7 @@ def test_nan_guard_stops_cleanly_and_keeps_last_checkpoint(cache, tmp_path):
                        cwd=ROOT, env=_env(cache), capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, p.stderr[-3000:]
     out = json.loads(p.stdout.strip().splitlines()[-1])
-    assert "non-finite loss or gradients at step 7" in out["error"]
+    assert "non-finite loss or gradients at step 8" in out["error"]  # 1-based, as logged
     assert "last checkpoint (step 6) is intact" in out["error"]
     assert out["steps"] == [3, 6] and out["pos"] == {"step": 6} and out["finite"]
     assert out["logged"] == list(range(1, 8))  # steps 1..7 logged, the bad step 8 never

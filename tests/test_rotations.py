@@ -194,8 +194,8 @@ def test_no_jax_import():
 
 # ----------------------------------------------------------------------------- jnp path
 def test_jnp_matches_numpy(rand_rot):
-    jnp = pytest.importorskip("jax.numpy")
     import jax
+    import jax.numpy as jnp
 
     q = wxyz(rand_rot).astype(np.float32)
     m = rot.quat_to_matrix(q)
@@ -231,7 +231,6 @@ def test_jnp_matches_numpy(rand_rot):
 
 
 def test_grad_through_rot6d_and_geodesic_is_finite():
-    pytest.importorskip("jax")
     import jax
     import jax.numpy as jnp
 

@@ -109,6 +109,27 @@ def test_known_values_are_kept_exactly(setup):
     assert sample.jitted._cache_size() == 2  # both mask shapes share one compile
 
 
+def test_wrong_input_shapes_are_one_batch_error_before_tracing(setup):
+    """`sample` checks its inputs on the host (model/batch.py), so a wrong shape names the field
+    instead of failing inside the traced model; nothing is compiled for it."""
+    from unimate_jax.model.batch import BatchError
+
+    cfg, params, _, sample, cond = setup
+    skel = skeletons(cfg)
+    compiled = sample.jitted._cache_size()
+    bad_text = dict(cond, text_tokens=cond["text_tokens"][..., :-1])           # width != text_dim
+    bad_frames = dict(cond, frame_mask=cond["frame_mask"][:1])                  # batch 1 != 2
+    for kwargs, field in ((bad_text, "text_tokens"), (bad_frames, "frame_mask")):
+        with pytest.raises(BatchError, match=field):
+            sample(params, jax.random.key(0), skel, num_steps=2, **kwargs)
+    with pytest.raises(BatchError, match="skeleton.name_emb"):
+        sample(params, jax.random.key(0), skel.replace(name_emb=skel.name_emb[..., :3]),
+               num_steps=2, **cond)
+    with pytest.raises(BatchError, match="noise"):
+        sample(params, jax.random.key(0), skel, num_steps=2, noise=np.zeros((2, T, 8, 11)), **cond)
+    assert sample.jitted._cache_size() == compiled
+
+
 def _smooth_clips(rng, j):
     t = np.arange(T)[None, :, None, None]
     x1 = (rng.uniform(0.5, 1.5, size=(2, 1, j, 12))

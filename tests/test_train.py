@@ -160,3 +160,167 @@ def test_frames_variant_moves_the_training_window():
     config = load_config("configs/default.py:frames=180")
     assert config.model.num_frames == config.data.num_frames == 180
     assert config.data.zoo_frames >= 180
+
+
+def test_metrics_writer_truncates_records_above_the_resumed_step(tmp_path):
+    """A resume from step 4 reruns steps 5.. : their old records (and a line torn by the kill)
+    go, so every step appears once in metrics.jsonl."""
+    with MetricsWriter(tmp_path, stream=None) as w:
+        for s in range(1, 7):
+            w.write(s, {"loss": float(s)})
+    with open(tmp_path / "metrics.jsonl", "a") as f:
+        f.write('{"step": 7, "lo')  # killed mid-write
+    with MetricsWriter(tmp_path, stream=None, truncate_after=4) as w:
+        w.write(5, {"loss": 50.0})
+    recs = read_metrics(tmp_path)
+    assert [r["step"] for r in recs] == [1, 2, 3, 4, 5] and recs[-1]["loss"] == 50.0
+    with MetricsWriter(tmp_path, stream=None, truncate_after=0):  # a fresh start: nothing kept
+        pass
+    assert read_metrics(tmp_path) == []
+
+
+def _toy_batch(mc, b=2, t=4, j=5):
+    from unimate_jax.model.batch import Batch, MotionBatch
+    from unimate_jax.model.toy import random_parents, toy_skeleton_batch
+
+    skel = toy_skeleton_batch([random_parents(j, i) for i in range(b)], 16, mc)
+    return Batch(skel, MotionBatch(x1=np.zeros((b, t, 16, 12), np.float32),
+                                   frame_mask=np.ones((b, t), bool),
+                                   text_tokens=np.zeros((b, 3, mc.text_dim), np.float32),
+                                   text_mask=np.ones((b, 3), bool)))
+
+
+class _FakeRun:
+    """What `_run_steps` needs of a Setup, with a step function that only counts and reports
+    a non-finite loss at the 0-based call `bad` (no model, no compile)."""
+
+    def __init__(self, mesh, bad=None):
+        self.mesh, self.bad, self.calls = mesh, bad, 0
+
+    def step_fn(self, batch, ema_max_decay):
+        def fn(state, batch):
+            finite = self.calls != self.bad
+            self.calls += 1
+            return state + 1, {"loss": np.float32(1.0 if finite else np.nan),
+                               "grad_norm": np.float32(1.0), "finite": np.bool_(finite)}
+        return fn
+
+
+class _FakeCkpt:
+    def __init__(self):
+        self.saved = []
+
+    def latest_step(self):
+        return self.saved[-1] if self.saved else None
+
+    def save(self, step, state, loader, force=False):
+        self.saved.append(step)
+
+
+class _FakeWriter:
+    def __init__(self):
+        self.steps = []
+
+    def write(self, step, metrics):
+        self.steps.append(step)
+
+
+def _loop_config():
+    from unimate_jax.config_loading import load_config
+
+    config = load_config("configs/tiny.py")
+    config.train.log_every = 1
+    config.train.checkpoint_every = 3
+    config.train.batch_size = 2
+    return config
+
+
+def test_nan_guard_names_the_1_based_step_of_metrics_and_checkpoints():
+    """The 8th step (0-based index 7) is non-finite: the error says step 8, as metrics.jsonl
+    and the checkpoints count; steps 1..7 were logged and step 6 saved."""
+    from unimate_jax.train import loop
+
+    config = _loop_config()
+    run, ckpt, writer = _FakeRun(sharding.make_mesh(config.mesh), bad=7), _FakeCkpt(), _FakeWriter()
+    batches = iter([_toy_batch(config.model)] * 12)
+    with pytest.raises(loop.NonFiniteError, match=r"at step 8 \(.*last checkpoint \(step 6\) is intact"):
+        loop._run_steps(config, run, 0, batches, 0, 12, ckpt, writer)
+    assert writer.steps == list(range(1, 8)) and ckpt.saved == [3, 6]
+
+
+def test_first_batch_is_validated_against_the_model_config():
+    """A pipeline whose batches disagree with the model (text width) stops with the field's
+    name before the first step is compiled or run."""
+    from unimate_jax.model.batch import BatchError
+    from unimate_jax.train import loop
+
+    config = _loop_config()
+    good = _toy_batch(config.model)
+    bad = good.replace(motion=good.motion.replace(text_tokens=np.zeros((2, 3, 7), np.float32)))
+    run = _FakeRun(sharding.make_mesh(config.mesh))
+    with pytest.raises(BatchError, match="motion.text_tokens"):
+        loop._run_steps(config, run, 0, iter([bad]), 0, 1, _FakeCkpt(), _FakeWriter())
+    assert run.calls == 0
+
+
+def _abstract_params(config):
+    from unimate_jax.train import task
+
+    _, init_params, _ = task.model_and_loss(config)
+    return jax.eval_shape(lambda k: nn.unbox(init_params(k)), jax.random.key(0))
+
+
+def test_fingerprint_resumes_across_compute_only_settings_and_refuses_other_models(tmp_path):
+    """bf16 and fused attention (same parameters) resume a workdir; a different width does not."""
+    from unimate_jax.config_loading import load_config
+    from unimate_jax.train.checkpoint import Checkpointer, ForeignCheckpointError, fingerprint
+
+    base = load_config("configs/tiny.py")
+    ck = Checkpointer(tmp_path, async_save=False)
+    try:
+        ck.check_fingerprint(fingerprint(base.model, _abstract_params(base)))  # written here
+        stored = json.loads((tmp_path / "checkpoints" / "fingerprint.json").read_text())
+        assert {"shape_config_hash", "param_tree_hash", "param_count", "model_config"} <= set(stored)
+        for variant in ("bf16", "fused", "bf16,fused,frames=30"):
+            other = load_config(f"configs/tiny.py:{variant}")
+            ck.check_fingerprint(fingerprint(other.model, _abstract_params(other)))
+        wide = load_config("configs/tiny.py")
+        wide.model.d_model, wide.model.ffn_dim = 64, 256
+        with pytest.raises(ForeignCheckpointError, match="another model.*d_model 32 -> 64"):
+            ck.check_fingerprint(fingerprint(wide.model, _abstract_params(wide)))
+        # same parameter shapes, different meaning (rope_base): still another model
+        rope = load_config("configs/tiny.py")
+        rope.model.rope_base = 500.0
+        with pytest.raises(ForeignCheckpointError, match="model config hash.*rope_base"):
+            ck.check_fingerprint(fingerprint(rope.model, _abstract_params(rope)))
+    finally:
+        ck.close()
+
+
+def test_fingerprint_of_the_older_format_still_resumes(tmp_path):
+    """Workdirs written before `shape_config_hash` (runs/default among them) hold
+    {config_hash, param_tree_hash, param_count, model_config}: they resume, also with bf16,
+    and are still refused for another model."""
+    from unimate_jax.config_loading import load_config
+    from unimate_jax.fileio import json_hash
+    from unimate_jax.train.checkpoint import Checkpointer, ForeignCheckpointError, fingerprint
+
+    config = load_config("configs/tiny.py")
+    new = fingerprint(config.model, _abstract_params(config))
+    old = {"config_hash": json_hash(new["model_config"]), "param_tree_hash": new["param_tree_hash"],
+           "param_count": new["param_count"], "model_config": new["model_config"]}
+    folder = tmp_path / "checkpoints"
+    folder.mkdir()
+    (folder / "fingerprint.json").write_text(json.dumps(old, indent=1, sort_keys=True))
+    ck = Checkpointer(tmp_path, async_save=False)
+    try:
+        ck.check_fingerprint(new)
+        bf16 = load_config("configs/tiny.py:bf16")
+        ck.check_fingerprint(fingerprint(bf16.model, _abstract_params(bf16)))
+        rope = load_config("configs/tiny.py")
+        rope.model.rope_base = 500.0
+        with pytest.raises(ForeignCheckpointError, match="rope_base"):
+            ck.check_fingerprint(fingerprint(rope.model, _abstract_params(rope)))
+    finally:
+        ck.close()
+    assert json.loads((folder / "fingerprint.json").read_text()) == old  # left as it was

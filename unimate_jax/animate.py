@@ -102,10 +102,13 @@ class Animator:
     Attributes:
       model_file: the `model_file.ModelFile` (EMA params, stats, config).
       root_trajectory: "position" | "velocity" | "hybrid" (`motion.root_trajectory`).
+      ground_clamp: raise the root where a joint would go below the rest floor
+        (`post.clamp_to_ground`; on by default).
       timings: seconds per stage of the last call (rig, text, compile, sample, decode).
     """
 
-    def __init__(self, model_file, *, compilation_cache: bool = True, root_trajectory=None):
+    def __init__(self, model_file, *, compilation_cache: bool = True, root_trajectory=None,
+                 ground_clamp: bool = True):
         import jax
 
         from unimate_jax.model.tadit import TADiT
@@ -124,6 +127,7 @@ class Animator:
         self.timings: dict[str, float] = {}
         # How decoding builds the root path (`motion.root_trajectory`); see docs/animate.md.
         self.root_trajectory = root_trajectory or self.config.sampling.get("root_trajectory", "position")
+        self.ground_clamp = bool(ground_clamp)  # `post.clamp_to_ground` in the canonical frame
 
     @classmethod
     def load(cls, checkpoint=None, **kw) -> "Animator":
@@ -279,6 +283,10 @@ class Animator:
             raise AnimateError("the model produced non-finite values (damaged checkpoint?)")
         anim = motion.decode(feats, rig.canonical_skeleton, fps=30.0, name=request.prompt[:64],
                              root=self.root_trajectory)
+        if self.ground_clamp:  # canonical frame: y up, the rest pose's lowest joint is the floor
+            from unimate_jax.post import clamp_to_ground
+
+            anim, _ = clamp_to_ground(anim)
         return rig.canonical.to_source(anim, skeleton=rig.skeleton)
 
     def animate(self, asset, prompts, *, frames=None, seed: int = 0, steps=None, cfg=None,

@@ -77,3 +77,30 @@ class Animation:
 
     def replace(self, **kw) -> "Animation":
         return dataclasses.replace(self, **kw)
+
+
+def prune_phantom_joints(skeleton: Skeleton, animations, weights) -> tuple[Skeleton, list, np.ndarray]:
+    """Removes zero-weight joints whose whole subtree carries no skin weight (phantom joints:
+    helpers, IK targets, end bones of skinned assets). The root is always kept.
+
+    The one implementation behind `RiggedAsset.prune_zero_weight` and curation's phantom stage.
+
+    Args:
+      skeleton: the BFS-ordered skeleton.
+      animations: clips on `skeleton`.
+      weights: (J,) cumulative skinning weight per joint.
+    Returns:
+      (skeleton, animations on it, kept) with kept[new] = old joint index.
+    """
+    has = np.asarray(weights, np.float64) > 0.0
+    has[0] = True
+    for j in range(skeleton.num_joints - 1, 0, -1):  # BFS: children after parents
+        if has[j]:
+            has[skeleton.parents[j]] = True
+    if has.all():
+        return skeleton, list(animations), np.arange(skeleton.num_joints)
+    new_skel, kept = skeleton.prune(has)
+    out = [a.replace(skeleton=new_skel, rotations=a.rotations[:, kept],
+                     local_translations=None if a.local_translations is None
+                     else a.local_translations[:, kept]) for a in animations]
+    return new_skel, out, kept

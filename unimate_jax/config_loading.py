@@ -11,11 +11,9 @@ import importlib.util
 import pathlib
 from typing import Iterable
 
-from unimate_jax.errors import UnimateError
+from unimate_jax.errors import ConfigError, UnimateError
 
-
-class ConfigError(UnimateError):
-    """A config that does not exist, cannot be imported, or has no such key."""
+__all__ = ["ConfigError", "load_config", "apply_overrides"]
 
 
 def load_config(spec: str):
@@ -35,7 +33,13 @@ def load_config(spec: str):
         raise ConfigError(f"cannot import config {path}: {type(e).__name__}: {e}") from e
     if not hasattr(module, "get_config"):
         raise ConfigError(f"config {path} defines no get_config(arg)")
-    return module.get_config(variant)
+    try:
+        return module.get_config(variant)
+    except UnimateError:
+        raise
+    except Exception as e:  # user code: a bad variant (configs/curation.py raises ValueError) is
+        # a user error, so one line naming the spec, not a traceback from inside the config
+        raise ConfigError(f"config {spec}: {type(e).__name__}: {e}") from e
 
 
 def _parse_value(text: str):

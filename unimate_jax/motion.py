@@ -50,7 +50,7 @@ from unimate_jax import kinematics
 from unimate_jax import rotations as rot
 from unimate_jax.animation import Animation
 from unimate_jax.errors import UnimateError
-from unimate_jax.fileio import atomic_write_text
+from unimate_jax.fileio import atomic_write_json
 from unimate_jax.skeleton import Skeleton
 
 FEATURE_DIM = 12
@@ -516,7 +516,7 @@ class FeatureStats:
 
     def save(self, path) -> None:
         """Writes JSON atomically (temp file in the same folder + os.replace)."""
-        atomic_write_text(path, json.dumps(self.to_dict(), indent=1, sort_keys=True))
+        atomic_write_json(path, self.to_dict())
 
     @classmethod
     def load(cls, path) -> "FeatureStats":

@@ -10,6 +10,9 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
+
+from unimate_jax.model.batch import BatchError, validate_sampler_inputs
 
 
 def make_sampler(model, config, compiler_options=None):
@@ -60,6 +63,15 @@ def make_sampler(model, config, compiler_options=None):
 
     def sample(params, rng, skel, text_tokens, text_mask, frame_mask, known_values=None,
                known_mask=None, cfg_scale=None, num_steps=None, noise=None):
+        # Shapes first, on the host: a wrong input is one BatchError naming the field, not an
+        # XLA shape error from deep inside the traced model.
+        b, t, j = validate_sampler_inputs(skel, text_tokens, text_mask, frame_mask, config)
+        full = (b, t, j, feature_dim)
+        if noise is not None and tuple(jnp.shape(noise)) != full:
+            raise BatchError(f"noise: expected shape {full}, found {tuple(jnp.shape(noise))}")
+        if known_values is not None and not _broadcasts(jnp.shape(known_values), full):
+            raise BatchError(f"known_values: expected shape {full} (or one that broadcasts to "
+                             f"it), found {tuple(jnp.shape(known_values))}")
         scale = default_scale if cfg_scale is None else cfg_scale
         if known_values is not None:
             shape = tuple(frame_mask.shape) + (skel.joint_mask.shape[1],)
@@ -71,3 +83,10 @@ def make_sampler(model, config, compiler_options=None):
 
     sample.jitted = jitted  # for compile counting: sample.jitted._cache_size()
     return sample
+
+
+def _broadcasts(shape, target) -> bool:
+    try:
+        return tuple(np.broadcast_shapes(tuple(shape), tuple(target))) == tuple(target)
+    except ValueError:
+        return False

@@ -45,8 +45,6 @@ from __future__ import annotations
 import argparse
 import collections
 import dataclasses
-import hashlib
-import json
 import os
 import re
 import sys
@@ -55,10 +53,10 @@ from typing import Sequence
 
 import numpy as np
 
-from unimate_jax.animation import Animation
+from unimate_jax.animation import Animation, prune_phantom_joints
 from unimate_jax.data import captions as captions_lib
 from unimate_jax.errors import UnimateError
-from unimate_jax.fileio import atomic_write_text
+from unimate_jax.fileio import atomic_write_json, json_hash
 from unimate_jax.skeleton import Skeleton
 
 STAGES = ("load", "single_tree", "root_realignment", "phantom_joints", "static", "implausible",
@@ -93,8 +91,9 @@ def default_config():
 
 
 def config_hash(config) -> str:
+    """Hash of the curation thresholds, recorded in the manifest (stable across versions)."""
     d = config.to_dict() if hasattr(config, "to_dict") else dict(config)
-    return hashlib.sha256(json.dumps(d, sort_keys=True, default=list).encode()).hexdigest()[:16]
+    return json_hash(d, 16, default=list)
 
 
 # ============================================================================ report
@@ -138,7 +137,7 @@ class Report:
         }
 
     def save(self, path) -> None:
-        atomic_write_text(path, json.dumps(self.to_dict(), indent=1, sort_keys=True) + "\n")
+        atomic_write_json(path, self.to_dict())
 
     def table(self) -> str:
         rows = [("stage", "unit", "kept", "discarded", "modified", "discard reasons (notes)")]
@@ -239,19 +238,11 @@ def realign_root(skeleton: Skeleton, clips: Sequence[Animation], weights: np.nda
 
 def prune_phantoms(skeleton: Skeleton, clips: Sequence[Animation], weights: np.ndarray
                    ) -> tuple[Skeleton, list[Animation], list[str]]:
-    """Recursively prunes zero-weight joints whose whole subtree carries no skin weight."""
-    has = weights > 0.0
-    has[0] = True
-    for j in range(skeleton.num_joints - 1, 0, -1):  # BFS: children after parents
-        if has[j]:
-            has[skeleton.parents[j]] = True
-    if has.all():
-        return skeleton, list(clips), []
-    new_skel, kept = skeleton.prune(has)
-    out = [a.replace(skeleton=new_skel, rotations=a.rotations[:, kept],
-                     local_translations=None if a.local_translations is None
-                     else a.local_translations[:, kept]) for a in clips]
-    return new_skel, out, [skeleton.names[j] for j in np.nonzero(~has)[0]]
+    """Recursively prunes zero-weight joints whose whole subtree carries no skin weight;
+    returns (skeleton, clips, names of the pruned joints) for the report."""
+    new_skel, out, kept = prune_phantom_joints(skeleton, clips, weights)
+    dropped = np.setdiff1d(np.arange(skeleton.num_joints), kept)
+    return new_skel, out, [skeleton.names[j] for j in dropped]
 
 
 # ============================================================================ clip-level measures
@@ -341,11 +332,11 @@ def skeleton_type_of(src: _Source) -> str:
 
 def _skin_joint_count(path: Path) -> int | None:
     """Number of distinct joint nodes over all skins of a glTF (for the single-tree report)."""
+    from unimate_jax.io.gltf import skin_joint_count
+
     try:
-        import pygltflib
-        g = pygltflib.GLTF2().load(str(path))
-        return len({j for s in (g.skins or []) for j in (s.joints or [])})
-    except Exception:  # the report is informative only; load_gltf already validated the file
+        return skin_joint_count(path)
+    except (UnimateError, OSError):  # the report is informative only; load_gltf read the file
         return None
 
 
@@ -434,9 +425,11 @@ def _load(src: _Source, report: Report, entry: dict, io_lib):
     """The load stage: a RiggedAsset, or None (reported and skipped)."""
     try:
         asset = io_lib.load(src.file)
-    except Exception as e:  # noqa: BLE001 - any unreadable file is reported and skipped, never fatal
-        msg = str(e) if isinstance(e, (UnimateError, OSError)) else f"{type(e).__name__}: {e}"
-        reason = _relative_reason(f"corrupt file: {msg}", src)
+    except (UnimateError, OSError) as e:
+        # A bad or unreadable file is reported and skipped, never fatal. Only these: the readers
+        # turn every malformed input into a FormatError, so anything else is a bug in this
+        # package and must surface as one, not be filed as a "corrupt file".
+        reason = _relative_reason(f"corrupt file: {e}", src)
         report.discard("load", reason)
         entry.update(status="skipped", stage="load", reason=reason)
         return None

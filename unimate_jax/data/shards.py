@@ -43,7 +43,7 @@ from typing import Iterable, Sequence
 import numpy as np
 
 from unimate_jax.errors import UnimateError
-from unimate_jax.fileio import atomic_write_bytes
+from unimate_jax.fileio import atomic_write_bytes, atomic_write_json
 from unimate_jax.skeleton import Skeleton
 
 FORMAT = "unimate-shards"
@@ -224,8 +224,7 @@ def write_shards(records: Iterable[ClipRecord], out_dir, clips_per_shard: int = 
             pass
     if not index:
         raise ShardError("no clips to write")
-    # Written here rather than with FeatureStats.save: sorted keys keep reruns byte-identical.
-    atomic_write_bytes(out / STATS, (json.dumps(stats.to_dict(), indent=1, sort_keys=True) + "\n").encode())
+    atomic_write_json(out / STATS, stats.to_dict())
     manifest = {
         "format": FORMAT, "version": VERSION,
         "num_clips": len(index), "num_frames": int(sum(c["frames"] for c in index)),
@@ -233,7 +232,7 @@ def write_shards(records: Iterable[ClipRecord], out_dir, clips_per_shard: int = 
         "shards": shards, "clips": index, "skeleton_types": dict(sorted(types.items())),
         "stats": STATS, "config_hash": config_hash, "feature_dim": FEATURE_DIM,
     }
-    atomic_write_bytes(manifest_path, (json.dumps(manifest, indent=1, sort_keys=True) + "\n").encode())
+    atomic_write_json(manifest_path, manifest)
     keep = {s["file"] for s in shards}
     for stale in out.glob("shard-*.npz"):
         if stale.name not in keep:

@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import math
 import re
 import zlib
@@ -36,7 +35,7 @@ import numpy as np
 from unimate_jax import rotations as rot
 from unimate_jax.animation import Animation
 from unimate_jax.errors import UnimateError
-from unimate_jax.fileio import atomic_write_text
+from unimate_jax.fileio import atomic_write_json
 from unimate_jax.skeleton import Skeleton
 
 FPS = 30.0
@@ -992,16 +991,14 @@ def make_zoo(out_dir, families: Sequence[str] | None = None, clips_per_family: i
             bar.update(1)
     if bar is not None:
         bar.close()
-    _atomic_write_json(out / "captions.json", captions)
+    atomic_write_json(out / "captions.json", captions)
     return ZooSummary(str(out), tuple(rows), families)
 
 
-def _atomic_write_json(path: Path, obj) -> None:
-    atomic_write_text(path, json.dumps(obj, indent=1, sort_keys=True, ensure_ascii=False) + "\n")
-
-
 def main(argv: list[str] | None = None) -> int:
-    """`unimate zoo --out DIR [--families ...] [--clips-per-family N] [--frames T] [--seed S]`."""
+    """`unimate zoo --out DIR [--families ...] [--clips-per-family N] [--skeletons-per-family N]
+    [--frames T] [--seed S] [--name-styles ...]`; an --out that is a file, or lies under one, is
+    an OSError the CLI prints as one line."""
     parser = argparse.ArgumentParser(prog="unimate zoo", description=__doc__.splitlines()[0])
     parser.add_argument("--out", required=True, help="output folder")
     parser.add_argument("--families", nargs="+", choices=FAMILIES, default=None,

@@ -286,16 +286,15 @@ def _parse_motion(path: str, lines: Sequence[str], start: int, num_channels: int
         if parts:
             rows.append(parts)
             line_of.append(k)
-    if len(rows) < num_frames:
-        last = line_of[-1] if line_of else i
-        raise err(last, f"truncated MOTION: {num_frames} frames declared, {len(rows)} found")
-    if len(rows) > num_frames:
-        raise err(line_of[num_frames], f"more frames than declared ({len(rows)} found, "
-                                       f"Frames: {num_frames})")
+    # Only a line that is incomplete (or, below, not numeric) is refused: a frame count that
+    # disagrees with complete lines is a common exporter slip (often one off either way).
     for r, parts in enumerate(rows):
         if len(parts) != num_channels:
             raise err(line_of[r], f"frame {r} has {len(parts)} values, expected {num_channels} "
                                   "(the number of channels in the hierarchy)")
+    if not rows and num_frames:
+        raise err(i, f"truncated MOTION: {num_frames} frames declared, none found")
+    declared, num_frames = num_frames, len(rows)
     if num_frames == 0:
         return np.zeros((0, num_channels)), frame_time
     flat = [tok for parts in rows for tok in parts]
@@ -314,6 +313,10 @@ def _parse_motion(path: str, lines: Sequence[str], start: int, num_channels: int
     if bad.any():
         r, c = np.argwhere(bad)[0]
         raise err(line_of[r], f"non-finite value {rows[r][c]!r} in frame {r} (channel {c})")
+    if declared != num_frames:  # warned only once every line is known to be good
+        # Blender's importer and other common readers read the lines that are there too.
+        warnings.warn(f"{path}: Frames: {declared} declared but {num_frames} complete motion "
+                      f"lines found; reading the {num_frames} frames", stacklevel=3)
     return values, frame_time
 
 
@@ -323,8 +326,11 @@ def load_bvh(path: str | os.PathLike) -> Animation:
     Returns:
       An `Animation` on a BFS-ordered `Skeleton` (names, OFFSETs, End Sites from the file),
       fps = 1 / frame time, name = the file stem. `read_layout(path)` gives the channel layout.
+      A `Frames:` count that differs from the complete motion lines present (real exporters are
+      often one off) reads the lines that are there, with a `UserWarning`.
     Raises:
-      BVHError ("<file>:<line>: <what is wrong>") on malformed input; FileNotFoundError.
+      BVHError ("<file>:<line>: <what is wrong>") on malformed input (an incomplete or
+      non-numeric motion line, ...); FileNotFoundError.
     """
     path = Path(path)
     lines, motion, joints, ends = _read_hierarchy(path)

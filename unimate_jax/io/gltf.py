@@ -43,7 +43,7 @@ import numpy as np
 import pygltflib
 
 from unimate_jax import rotations as rot
-from unimate_jax.animation import Animation
+from unimate_jax.animation import Animation, prune_phantom_joints
 from unimate_jax.fileio import atomic_write_bytes
 from unimate_jax.io.errors import GLTFError
 from unimate_jax.skeleton import Skeleton
@@ -127,17 +127,9 @@ class RiggedAsset:
         The root is always kept; joint indices of vertices and animations are remapped.
         """
         skel = self.skeleton
-        has = self.joint_weights() > 0.0
-        has[0] = True
-        for j in range(skel.num_joints - 1, 0, -1):  # BFS: children after parents
-            if has[j]:
-                has[skel.parents[j]] = True
-        new_skel, kept = skel.prune(has)
+        new_skel, anims, kept = prune_phantom_joints(skel, self.animations, self.joint_weights())
         new_of_old = np.zeros(skel.num_joints, np.int64)  # pruned joints only carry weight 0
         new_of_old[kept] = np.arange(kept.size)
-        anims = [a.replace(skeleton=new_skel, rotations=a.rotations[:, kept],
-                           local_translations=None if a.local_translations is None
-                           else a.local_translations[:, kept]) for a in self.animations]
         return dataclasses.replace(self, skeleton=new_skel, joints=new_of_old[self.joints],
                                    animations=anims, joint_nodes=self.joint_nodes[kept])
 
@@ -251,7 +243,7 @@ class _Document:
         elif uri.startswith("data:"):
             try:
                 data = base64.b64decode(uri.split(",", 1)[1])
-            except Exception:
+            except (ValueError, IndexError):  # binascii.Error is a ValueError; no "," -> IndexError
                 raise self.error(f"buffer {i} has an undecodable data URI") from None
         else:
             file = self.path.parent / urllib.parse.unquote(uri)
@@ -451,6 +443,16 @@ def load_gltf(path: str | os.PathLike, fps: float = 30.0) -> RiggedAsset:
     except (TypeError, KeyError, IndexError, AttributeError, ValueError) as e:
         # Properties of the wrong JSON type (a string where an index belongs, ...).
         raise GLTFError(f"{path}: malformed glTF ({type(e).__name__}: {e})") from None
+
+
+def skin_joint_count(path) -> int:
+    """Distinct joint nodes over all skins of a glTF/GLB, before `load_gltf` keeps one tree
+    (curation reports how many it dropped). Reads only the JSON; raises GLTFError / OSError."""
+    doc = _Document(Path(path))
+    try:
+        return len({int(j) for s in (doc.raw.get("skins") or []) for j in (s.get("joints") or [])})
+    except (TypeError, ValueError, AttributeError) as e:
+        raise doc.error(f"malformed skins ({type(e).__name__}: {e})") from None
 
 
 def _load(doc: _Document, fps: float, animations: bool = True) -> tuple[RiggedAsset, "_Graph", np.ndarray]:

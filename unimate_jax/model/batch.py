@@ -139,9 +139,9 @@ def _check(name: str, value, shape: tuple, dtype_kind: str) -> None:
         want = "(" + ", ".join("?" if e is None else str(e) for e in shape) + ")"
         raise BatchError(f"{name}: expected shape {want}, found {found}")
     kind = np.dtype(value.dtype).kind
-    ok = {"f": kind == "f" or str(value.dtype) == "bfloat16", "i": kind in "iu", "b": kind == "b"}[dtype_kind]
-    if not ok:
-        want = {"f": "float", "i": "int", "b": "bool"}[dtype_kind]
+    accepts = {"f": kind == "f" or str(value.dtype) == "bfloat16", "i": kind in "iu", "b": kind == "b"}
+    if not any(accepts[k] for k in dtype_kind):  # dtype_kind: one or more of "f", "i", "b"
+        want = " or ".join({"f": "float", "i": "int", "b": "bool"}[k] for k in dtype_kind)
         raise BatchError(f"{name}: expected a {want} array, found dtype {value.dtype}")
 
 
@@ -189,3 +189,19 @@ def validate_motion(motion: MotionBatch, model_config, b: int, j: int) -> None:
     _check("motion.text_mask", motion.text_mask, (b, None), "b")
     length = np.shape(motion.text_mask)[1]
     _check("motion.text_tokens", motion.text_tokens, (b, length, model_config.text_dim), "f")
+
+
+def validate_sampler_inputs(skel: SkeletonBatch, text_tokens, text_mask, frame_mask,
+                            config) -> tuple[int, int, int]:
+    """Checks the sampler's conditioning against the model config; returns (B, T, J).
+
+    Host-side shape/dtype checks only (no device work), so a wrong input is one `BatchError`
+    naming the field instead of a shape error from inside the traced model. The masks may be
+    bool or integer (the sampler casts them).
+    """
+    mc = config.model if "model" in config else config
+    b, j = validate_skeleton(skel, mc)
+    _check("frame_mask", frame_mask, (b, None), "bi")
+    _check("text_mask", text_mask, (b, None), "bi")
+    _check("text_tokens", text_tokens, (b, np.shape(text_mask)[1], mc.text_dim), "f")
+    return b, int(np.shape(frame_mask)[1]), j

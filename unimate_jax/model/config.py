@@ -11,11 +11,7 @@ from typing import Callable, Mapping
 
 import ml_collections
 
-from unimate_jax.errors import UnimateError
-
-
-class ConfigError(UnimateError, ValueError):
-    """An unknown variant token or an impossible config value."""
+from unimate_jax.errors import ConfigError  # re-exported: `model.config.ConfigError` is the same class
 
 
 def model_config(**overrides) -> ml_collections.ConfigDict:
@@ -85,12 +81,20 @@ def _set(path: str, value) -> Callable:
     return handler
 
 
-def _int(path: str) -> Callable:
+def int_arg(token: str, arg) -> int:
+    """The integer after `token=` in a variant string (every section's N-valued tokens use it)."""
+    try:
+        return int(arg)
+    except (TypeError, ValueError):
+        raise ConfigError(f"variant {token}=N needs an integer, got {arg!r}") from None
+
+
+def set_int(path: str, token: str | None = None) -> Callable:
+    """Handler of `token=N` setting "section.key" = N (token defaults to the key's name)."""
+    section, key = path.split(".")
+
     def handler(config, arg):
-        if arg is None or not arg.lstrip("-").isdigit():
-            raise ConfigError(f"variant {path.split('.')[-1]}=N needs an integer, got {arg!r}")
-        section, key = path.split(".")
-        config[section][key] = int(arg)
+        config[section][key] = int_arg(token or key, arg)
     return handler
 
 
@@ -107,7 +111,7 @@ def _float(path: str) -> Callable:
 
 def _frames(config, arg):
     """frames=N: the model's clip length, and the training window with it (when there is one)."""
-    _int("model.num_frames")(config, arg)
+    set_int("model.num_frames", "frames")(config, arg)
     if "data" in config:
         config.data.num_frames = config.model.num_frames
         config.data.zoo_frames = max(int(config.data.zoo_frames), config.model.num_frames)
@@ -125,8 +129,8 @@ MODEL_VARIANTS: dict[str, Callable] = {
     "bf16": _set("model.dtype", "bfloat16"),
     "minilm": lambda c, a: (c.model.__setitem__("text_dim", 384), c.model.__setitem__("name_dim", 384)),
     "frames": _frames,
-    "blocks": _int("model.num_blocks"),
-    "steps": _int("sampling.num_steps"),
+    "blocks": set_int("model.num_blocks", "blocks"),
+    "steps": set_int("sampling.num_steps", "steps"),
     "cfg": _float("sampling.cfg_scale"),
 }
 

@@ -42,19 +42,6 @@ def model_info(config, batch: int = 1, frames: int | None = None, joints: int | 
     return dict(params=n, flops=flops, batch=batch, frames=frames, joints=joints)
 
 
-def _load(spec: str):
-    try:
-        from unimate_jax.config_loading import load_config
-    except ImportError:  # pragma: no cover - the loader ships with the package
-        import importlib.util
-        path, _, variant = spec.partition(":")
-        module_spec = importlib.util.spec_from_file_location("unimate_config", path)
-        module = importlib.util.module_from_spec(module_spec)
-        module_spec.loader.exec_module(module)
-        return module.get_config(variant)
-    return load_config(spec)
-
-
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="unimate model-info", description=__doc__.splitlines()[0])
     p.add_argument("--config", required=True, help="configs/X.py[:variant,...]")
@@ -63,7 +50,9 @@ def main(argv=None) -> int:
     p.add_argument("--joints", type=int, default=None, help="padded up to a joint bucket")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     args = p.parse_args(argv)
-    info = model_info(_load(args.config), args.batch, args.frames, args.joints)
+    from unimate_jax.config_loading import load_config
+
+    info = model_info(load_config(args.config), args.batch, args.frames, args.joints)
     if args.json:
         print(json.dumps(info))
     else:

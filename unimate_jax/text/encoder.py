@@ -12,7 +12,6 @@ to a power-of-two count and to a multiple of 16 tokens, so a run compiles few sh
 """
 from __future__ import annotations
 
-import hashlib
 import importlib.util
 import json
 import os
@@ -23,6 +22,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from unimate_jax.fileio import json_hash
 from unimate_jax.text import Checkpoint, TextEncoderError, bert, t5
 
 MINILM = "minilm"
@@ -210,7 +210,7 @@ class TextEncoder:
             max_length = st_max or (model_max if model_max and model_max < 100_000 else 512)
         if limit is not None:
             max_length = min(max_length, limit)
-        config_hash = hashlib.sha1(json.dumps(config, sort_keys=True).encode()).hexdigest()[:16]
+        config_hash = json_hash(config, 16, algorithm="sha1")  # sha1[:16]: cache ids stay valid
         fingerprint = f"{config.get('model_type')}:{config_hash}:{Checkpoint(directory).fingerprint()}"
         return cls(module, params, tokenizer, name=name, pooling=pooling, normalize=normalize,
                    max_length=max_length, batch_size=batch_size, fingerprint=fingerprint)

@@ -10,11 +10,11 @@ from typing import Callable
 
 import ml_collections
 
-from unimate_jax.errors import UnimateError
+from unimate_jax.errors import ConfigError
+from unimate_jax.model.config import int_arg, set_int  # ml_collections only: no JAX
 
-
-class TrainConfigError(UnimateError, ValueError):
-    """A bad train/data/mesh variant token or value."""
+# A bad train/data/mesh variant token or value; the old name of the one ConfigError.
+TrainConfigError = ConfigError
 
 
 # Logical axis -> mesh axes. Order matters: Linen gives a mesh axis to the first logical axis
@@ -103,13 +103,6 @@ def add_sections(config: ml_collections.ConfigDict, *, train=None, data=None, me
     return config
 
 
-def _int_arg(token: str, arg) -> int:
-    try:
-        return int(arg)
-    except (TypeError, ValueError):
-        raise TrainConfigError(f"variant {token}=N needs an integer, got {arg!r}") from None
-
-
 def _mesh(arg):
     def handler(config, value):
         config.mesh.shape = arg(value)
@@ -122,24 +115,18 @@ def _parse_mesh(value) -> tuple[int, int, int]:
     except ValueError:
         shape = ()
     if len(shape) != 3:
-        raise TrainConfigError(f"variant mesh=DxFxT needs three sizes like 2x4x1 or -1x2x1, got {value!r}")
+        raise ConfigError(f"variant mesh=DxFxT needs three sizes like 2x4x1 or -1x2x1, got {value!r}")
     return shape
-
-
-def _set_int(section: str, key: str, token: str) -> Callable:
-    def handler(config, value):
-        config[section][key] = _int_arg(token, value)
-    return handler
 
 
 TRAIN_VARIANTS: dict[str, Callable] = {
     # mesh presets: pure data parallel, FSDP over every device, data x fsdp, tensor parallel
     "dp": _mesh(lambda v: (-1, 1, 1)),
     "fsdp": _mesh(lambda v: (1, -1, 1)),
-    "dp_fsdp": _mesh(lambda v: (-1, _int_arg("dp_fsdp", v or 2), 1)),
-    "tp": _mesh(lambda v: (-1, 1, _int_arg("tp", v or 2))),
+    "dp_fsdp": _mesh(lambda v: (-1, int_arg("dp_fsdp", v or 2), 1)),
+    "tp": _mesh(lambda v: (-1, 1, int_arg("tp", v or 2))),
     "mesh": _mesh(_parse_mesh),
     "distributed": lambda c, v: c.mesh.__setitem__("distributed", True),
-    "batch": _set_int("train", "batch_size", "batch"),
-    "train_steps": _set_int("train", "steps", "train_steps"),
+    "batch": set_int("train.batch_size", "batch"),
+    "train_steps": set_int("train.steps", "train_steps"),
 }

@@ -48,6 +48,10 @@ def _check_config(config) -> None:
         raise TrainingError(f"train.steps must be >= 1, got {t.steps}")
     if t.log_every < 1 or t.checkpoint_every < 1:
         raise TrainingError("train.log_every and train.checkpoint_every must be >= 1")
+    # Variants validate the model section, but --set / code can still make it impossible
+    # (num_heads that do not divide d_model, attention_impl="foo"): one line, not a Flax crash.
+    from unimate_jax.model.config import validate_model_config
+    validate_model_config(config.model)
 
 
 @dataclasses.dataclass
@@ -202,7 +206,9 @@ def train_and_evaluate(config, workdir, *, batches: Iterator | None = None, stat
             if batches is None:
                 batches = task.make_batches(config, dataset, start_step=int(loader_pos["step"]),
                                             process_index=pid, process_count=nproc, text=text)
-            writer = MetricsWriter(workdir, enabled=pid == 0, stream=stream)
+            # Records above `start` were logged after the checkpoint we resume from; those steps
+            # run again, so they are dropped instead of appearing twice.
+            writer = MetricsWriter(workdir, enabled=pid == 0, stream=stream, truncate_after=start)
             if pid == 0 and stream is not None and start:
                 print(f"resuming from step {start} ({ckpt.directory})", file=stream, flush=True)
             state, last_metrics = _run_steps(config, run, state, batches, start, steps, ckpt, writer)
@@ -237,7 +243,14 @@ def _run_steps(config, run: Setup, state, batches, start: int, steps: int, ckpt,
     last_metrics: dict = {}
     compiled_shapes = set()
     for step in range(start, steps):
-        batch = shd.global_batch_from_local(next(batches), run.mesh)
+        local = next(batches)
+        if fn is None:
+            # Host-side shape/dtype checks of the first batch (cheap, numpy only): a data
+            # pipeline that disagrees with the model config fails with the field's name here,
+            # not with an XLA shape error from inside the compiled step.
+            from unimate_jax.model.batch import validate
+            validate(local, config)
+        batch = shd.global_batch_from_local(local, run.mesh)
         if fn is None:  # one jitted function; its cache holds one executable per joint bucket
             fn = run.step_fn(batch, float(tc.ema_max_decay))
         shape = tuple(batch.motion.x1.shape)
@@ -256,8 +269,9 @@ def _run_steps(config, run: Setup, state, batches, start: int, steps: int, ckpt,
         host = [{k: v.item() for k, v in m.items()} for m in jax.device_get([m for _, m in pending])]
         for (s, _), m in zip(pending, host):
             if not m.pop("finite", True):
+                # s + 1: steps are counted from 1, as in metrics.jsonl and the checkpoints
                 raise NonFiniteError(
-                    f"non-finite loss or gradients at step {s} (loss {m['loss']}, grad_norm "
+                    f"non-finite loss or gradients at step {s + 1} (loss {m['loss']}, grad_norm "
                     f"{m['grad_norm']}); stopped without saving, the last checkpoint "
                     f"(step {ckpt.latest_step()}) is intact")
         now = time.perf_counter()
@@ -283,15 +297,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override any config key, e.g. --set train.batch_size=16 (repeatable)")
     # Multi-process plumbing (launch/local_multiprocess.py sets these; SLURM needs none).
-    p.add_argument("--coordinator_address", help="host:port of process 0")
-    p.add_argument("--num_processes", type=int)
-    p.add_argument("--process_id", type=int)
+    # Kebab-case like every other flag; the snake_case spelling of earlier versions still works.
+    p.add_argument("--coordinator-address", "--coordinator_address", dest="coordinator_address",
+                   help="host:port of process 0")
+    p.add_argument("--num-processes", "--num_processes", dest="num_processes", type=int,
+                   help="number of processes of the job")
+    p.add_argument("--process-id", "--process_id", dest="process_id", type=int,
+                   help="this process's index, 0 .. num-processes - 1")
     return p
 
 
 def config_from_args(args):
-    """The config of `unimate train` flags: file + variants, --set overrides, then flags."""
+    """The config of `unimate train` flags: file + variants, --set overrides, then flags.
+
+    The model section is validated after every override, so an impossible `--set` is a
+    ConfigError (one line) before anything is built.
+    """
     from unimate_jax.config_loading import apply_overrides, load_config
+    from unimate_jax.model.config import validate_model_config
 
     config = load_config(args.config)
     apply_overrides(config, args.set)
@@ -304,6 +327,7 @@ def config_from_args(args):
         config.mesh.coordinator_address = args.coordinator_address or ""
         config.mesh.num_processes = int(args.num_processes or 0)
         config.mesh.process_id = -1 if args.process_id is None else int(args.process_id)
+    validate_model_config(config.model)
     return config
 
 

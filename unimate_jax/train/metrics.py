@@ -37,16 +37,21 @@ def format_metrics(step: int, metrics: Mapping[str, float]) -> str:
 class MetricsWriter:
     """Appends `{"step": n, ...}` lines to metrics.jsonl and prints them (process 0 only).
 
-    Appending (not truncating) keeps the history of a resumed run in one file.
+    Appending keeps the history of a resumed run in one file. `truncate_after=k` (the step a
+    run resumes from) first drops the records of steps above k: they were logged after the
+    checkpoint and are logged again when those steps rerun, so each step appears once.
     """
 
-    def __init__(self, workdir, *, enabled: bool = True, stream: TextIO | None | str = "stdout"):
+    def __init__(self, workdir, *, enabled: bool = True, stream: TextIO | None | str = "stdout",
+                 truncate_after: int | None = None):
         self.enabled = enabled
         self.stream = stream
         self.path = pathlib.Path(workdir) / "metrics.jsonl"
         self._file = None
         if enabled:
             self.path.parent.mkdir(parents=True, exist_ok=True)
+            if truncate_after is not None and self.path.exists():
+                _truncate(self.path, int(truncate_after))
             self._file = open(self.path, "a", encoding="utf-8")
 
     def write(self, step: int, metrics: Mapping[str, float]) -> dict:
@@ -70,6 +75,31 @@ class MetricsWriter:
 
     def __exit__(self, *exc):
         self.close()
+
+
+def _truncate(path: pathlib.Path, last_step: int) -> None:
+    """Keeps the lines of `path` with step <= last_step (rewritten atomically, if anything goes).
+
+    A final line cut short by a kill mid-write is dropped too; any other line that does not
+    parse is kept as it is (it is not ours to judge).
+    """
+    from unimate_jax.fileio import atomic_write_text
+
+    lines = path.read_text(encoding="utf-8").splitlines(keepends=True)
+    kept = []
+    for i, line in enumerate(lines):
+        if not line.strip():
+            continue
+        try:
+            step = json.loads(line).get("step")
+        except (ValueError, AttributeError):
+            if i < len(lines) - 1:
+                kept.append(line)
+            continue
+        if not isinstance(step, int) or step <= last_step:
+            kept.append(line if line.endswith("\n") else line + "\n")
+    if kept != lines:
+        atomic_write_text(path, "".join(kept))
 
 
 def read_metrics(workdir) -> list[dict]:

@@ -10,13 +10,13 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
-import json
 import os
 import pathlib
 import sys
 from typing import Any, Iterator
 
 from unimate_jax.errors import UnimateError
+from unimate_jax.fileio import json_hash
 
 # Keys of `config.data` that are the loader's own settings (see data.loader.default_config);
 # batch size, joint buckets and descriptor sizes come from `train` / `model` instead.
@@ -88,7 +88,7 @@ def _zoo_key(config) -> str:
                 if f.is_file():
                     h.update(f.relative_to(folder).as_posix().encode() + f.read_bytes())
         spec["real"] = h.hexdigest()[:16]
-    return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:12]
+    return json_hash(spec, 12)  # 12 hex digits: the cache folders already on disk keep their names
 
 
 @contextlib.contextmanager
