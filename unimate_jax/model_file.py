@@ -7,8 +7,8 @@ pickle: `np.load(allow_pickle=False)`), so a pip-installed package animates with
 Layout of the npz:
   `params/<a>/<b>/...`  float32 arrays, one per leaf of the Flax param tree (EMA weights);
   `meta`                uint8 bytes of a JSON object: format, config (the full ConfigDict),
-                        stats (`motion.FeatureStats.to_dict()`), fingerprint (model config and
-                        param-tree hashes, as in `train.checkpoint.fingerprint`), step, source.
+                        stats (`motion.FeatureStats.to_dict()`), fingerprint (`train.checkpoint.fingerprint`:
+                        the param-tree hash and the shape-config hash), step, source.
 """
 from __future__ import annotations
 
