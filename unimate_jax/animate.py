@@ -197,7 +197,8 @@ class Animator:
                                f"(shorten it): {prompt[:60]!r}...")
         return prompt.strip()
 
-    def _frames(self, frames) -> int:
+    def check_frames(self, frames) -> int:
+        """The clip length for `frames` (None: the model's), or AnimateError outside [2, 4 T]."""
         t = int(self.config.model.num_frames if frames is None else frames)
         most = 4 * int(self.config.model.num_frames)
         if not 2 <= t <= most:
@@ -235,7 +236,7 @@ class Animator:
 
         groups: dict[tuple, list[int]] = {}
         for i, r in enumerate(requests):
-            groups.setdefault((r.rig.bucket, self._frames(r.frames)), []).append(i)
+            groups.setdefault((r.rig.bucket, self.check_frames(r.frames)), []).append(i)
         out: list = [None] * len(requests)
         for (bucket, t), members in groups.items():
             size = batch_size or len(members)
@@ -311,7 +312,7 @@ class Animator:
         prompts = [prompts] if isinstance(prompts, str) else list(prompts)
         if not prompts:
             raise AnimateError("no prompt given")
-        reqs = [Request(rig, p, seed, k, self._frames(frames)) for p in prompts for k in range(samples)]
+        reqs = [Request(rig, p, seed, k, self.check_frames(frames)) for p in prompts for k in range(samples)]
         clips = self.generate(reqs, steps=steps, cfg=cfg)
         self.timings = {"rig": rig_time, **self.timings}
         return clips

@@ -222,6 +222,8 @@ def sample_main(argv=None) -> int:
     from unimate_jax.animate import Request
 
     animator, _, _ = _load_animator(args.checkpoint)
+    for pr in todo:  # every frame count is checked before the first clip is sampled
+        animator.check_frames(pr["frames"])
     assets, rigs = {}, {}
     for pr in todo:
         if pr["asset"] not in rigs:
@@ -235,7 +237,7 @@ def sample_main(argv=None) -> int:
     for start in range(0, len(todo), args.batch_size * 4):  # write every few batches
         part = todo[start:start + args.batch_size * 4]
         reqs = [Request(rigs[pr["asset"]], pr["prompt"], pr["seed"], 0,
-                        animator._frames(pr["frames"])) for pr in part]
+                        animator.check_frames(pr["frames"])) for pr in part]
         clips = animator.generate(reqs, steps=args.steps, cfg=args.cfg, batch_size=args.batch_size)
         for pr, clip in zip(part, clips):
             asset, source_file = assets[pr["asset"]]
