@@ -336,7 +336,7 @@ def test_real_text_encoder_through_embedding_cache(dataset, tmp_path):
     assert batch.motion.text_tokens.shape == (4, 8, encoder.dim)
     for r, i in enumerate(ld.sampler[0]):
         rec = dataset[i]
-        options = [loader_lib._fit_text(*cache.get_tokens([c]), 8) for c in rec.captions]
+        options = [loader_lib.fit_text(*cache.get_tokens([c]), 8) for c in rec.captions]
         assert any(np.allclose(batch.motion.text_tokens[r], t[0], atol=1e-6)
                    and (batch.motion.text_mask[r] == m[0]).all() for t, m in options)
         jn = rec.skeleton.num_joints

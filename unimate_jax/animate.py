@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import pathlib
 import time
 from typing import Sequence
 
@@ -74,20 +73,6 @@ class Request:
     frames: int = 60
 
 
-def enable_compilation_cache(directory=None) -> str | None:
-    """JAX's persistent compilation cache under `<cache>/xla` (`$UNIMATE_CACHE` or
-    ~/.cache/unimate), so a second process skips compiling; `$JAX_COMPILATION_CACHE_DIR` wins."""
-    import jax
-
-    if os.environ.get("JAX_COMPILATION_CACHE_DIR"):
-        return os.environ["JAX_COMPILATION_CACHE_DIR"]
-    root = pathlib.Path(directory or os.environ.get("UNIMATE_CACHE") or "~/.cache/unimate").expanduser()
-    path = str(root / "xla")
-    jax.config.update("jax_compilation_cache_dir", path)
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
-    return path
-
-
 def clip_noise(seed: int, sample: int, frames: int, joints: int, bucket: int) -> np.ndarray:
     """(T, bucket, 12) float32 x0 of one clip: N(0, 1) on its real joints, zero on padding."""
     out = np.zeros((frames, bucket, 12), np.float32)
@@ -114,8 +99,10 @@ class Animator:
         from unimate_jax.model.tadit import TADiT
         from unimate_jax.sampling import make_sampler
 
-        if compilation_cache:
-            enable_compilation_cache(model_file.config.data.get("cache_dir") or None)
+        if compilation_cache:  # the sampler compiles in ~1 s: cache it (the default floor is 1 s)
+            from unimate_jax.train.task import enable_compilation_cache
+
+            enable_compilation_cache(model_file.config, min_compile_time_s=0.2)
         self.model_file = model_file
         self.config = model_file.config
         self.stats = model_file.stats
@@ -141,17 +128,10 @@ class Animator:
     @property
     def text(self):
         """The frozen text encoder behind a disk cache (built on first use: it loads weights)."""
-        if self._text is None:
-            from unimate_jax.text import EmbeddingCache, TextEncoder
-            from unimate_jax.train.task import cache_root
+        if self._text is None:  # the trainer's text source: same encoder, width check and cache
+            from unimate_jax.train.task import text_interface
 
-            name = self.config.data.text_encoder
-            encoder = TextEncoder.from_pretrained(name)
-            if encoder.dim != self.config.model.text_dim:
-                raise AnimateError(f"text encoder {name!r} has width {encoder.dim}, the model "
-                                   f"expects {self.config.model.text_dim}")
-            self._text = EmbeddingCache(cache_root(self.config) / "text" / encoder.id.replace("/", "_"),
-                                        encoder)
+            self._text = text_interface(self.config)
         return self._text
 
     @property
@@ -215,7 +195,7 @@ class Animator:
         batch `len(group)` (or chunks of `batch_size`, the last one padded by repetition so that
         every chunk shares one compiled sampler).
         """
-        from unimate_jax.data.loader import _fit_text
+        from unimate_jax.data.loader import fit_text
         from unimate_jax.model.batch import build_skeleton_batch
 
         mc = self.config.model
@@ -229,7 +209,7 @@ class Animator:
         t0 = time.perf_counter()
         prompts = {r.prompt: self._check_prompt(r.prompt) for r in requests}
         tokens, tmask = self.text.encode_tokens(list(dict.fromkeys(prompts.values())))
-        tokens, tmask = _fit_text(np.asarray(tokens, np.float32), np.asarray(tmask, bool),
+        tokens, tmask = fit_text(np.asarray(tokens, np.float32), np.asarray(tmask, bool),
                                   int(self.config.data.get("text_length", 32)))
         row_of = {p: i for i, p in enumerate(dict.fromkeys(prompts.values()))}
         timings["text"] = time.perf_counter() - t0

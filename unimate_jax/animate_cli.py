@@ -32,19 +32,24 @@ def _check_input(path: str) -> pathlib.Path:
     return p
 
 
-def _check_output(path: pathlib.Path, source: pathlib.Path | None = None) -> pathlib.Path:
-    """The output's folder must exist and be writable; the suffix must be one we write."""
+def _check_writable(path: pathlib.Path, flag: str = "--out") -> pathlib.Path:
+    """`path` must be a file name in an existing, writable folder."""
+    parent = path.parent if str(path.parent) else pathlib.Path(".")
+    if not parent.is_dir():
+        raise CommandError(f"{flag} {path}: folder {parent} does not exist")
+    if not os.access(parent, os.W_OK):
+        raise CommandError(f"{flag} {path}: folder {parent} is not writable")
+    if path.is_dir():
+        raise CommandError(f"{flag} {path} is a folder; give a file name")
+    return path
+
+
+def _check_output(path: pathlib.Path) -> pathlib.Path:
+    """A writable output whose suffix is one we write."""
     if path.suffix.lower() not in OUTPUT_SUFFIXES:
         raise CommandError(f"--out {path}: unsupported output type {path.suffix or '(none)'!r}; "
                            f"expected {' or '.join(OUTPUT_SUFFIXES)}")
-    parent = path.parent if str(path.parent) else pathlib.Path(".")
-    if not parent.is_dir():
-        raise CommandError(f"--out {path}: folder {parent} does not exist")
-    if not os.access(parent, os.W_OK):
-        raise CommandError(f"--out {path}: folder {parent} is not writable")
-    if path.is_dir():
-        raise CommandError(f"--out {path} is a folder; give a file name")
-    return path
+    return _check_writable(path)
 
 
 def output_paths(out: pathlib.Path, n: int) -> list[pathlib.Path]:
@@ -113,7 +118,7 @@ def animate_main(argv=None) -> int:
         preview = pathlib.Path(args.preview)
         if preview.suffix.lower() not in (".gif", ".mp4"):
             raise CommandError(f"--preview {preview}: expected a .gif or .mp4 file")
-        _check_output(preview.with_suffix(".glb"))  # only the folder checks apply
+        _check_writable(preview, "--preview")
         previews = output_paths(preview, n)
 
     from unimate_jax import io

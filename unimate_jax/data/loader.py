@@ -273,7 +273,7 @@ class Loader:
             x1[r] *= mask[:, None, None]
             frame_mask[r] = mask
         tokens, tmask = self.text.encode_tokens([c[2] for c in clips])
-        tokens, tmask = _fit_text(np.asarray(tokens, np.float32), np.asarray(tmask, bool),
+        tokens, tmask = fit_text(np.asarray(tokens, np.float32), np.asarray(tmask, bool),
                                   cfg.text_length)
         skeleton = build_skeleton_batch([c[3] for c in clips], [c[4] for c in clips], jb,
                                         max_hops=cfg.max_hops, max_depth=cfg.max_depth)
@@ -318,7 +318,7 @@ class Loader:
         self._iter = None
 
 
-def _fit_text(tokens: np.ndarray, mask: np.ndarray, length: int):
+def fit_text(tokens: np.ndarray, mask: np.ndarray, length: int):
     """Crop / zero-pad token states (N, L', D) and mask (N, L') to L = length."""
     n, have, d = tokens.shape
     out = np.zeros((n, length, d), np.float32)

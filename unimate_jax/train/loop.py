@@ -119,22 +119,6 @@ def setup(config, mesh=None, *, stats=None, process_count: int | None = None) ->
                  local_batch)
 
 
-def _enable_compilation_cache(config) -> None:
-    """Persistent XLA cache under `<cache>/xla`, so a resumed or repeated run skips compiling.
-
-    `$JAX_COMPILATION_CACHE_DIR` wins; `train.compilation_cache=False` turns it off.
-    """
-    import os
-
-    import jax
-
-    from unimate_jax.train import task
-
-    if not config.train.get("compilation_cache", True) or os.environ.get("JAX_COMPILATION_CACHE_DIR"):
-        return
-    jax.config.update("jax_compilation_cache_dir", str(task.cache_root(config) / "xla"))
-
-
 def train_and_evaluate(config, workdir, *, batches: Iterator | None = None, stats=None,
                        stream="stdout") -> TrainResult:
     """Trains TADiT per `config`, writing checkpoints and metrics.jsonl under `workdir`.
@@ -167,7 +151,8 @@ def train_and_evaluate(config, workdir, *, batches: Iterator | None = None, stat
 
     from unimate_jax.train import task
 
-    _enable_compilation_cache(config)
+    if config.train.get("compilation_cache", True):
+        task.enable_compilation_cache(config)
     from unimate_jax.train.checkpoint import Checkpointer, fingerprint
     from unimate_jax.train.metrics import MetricsWriter
 

@@ -34,6 +34,20 @@ def cache_root(config) -> pathlib.Path:
     return pathlib.Path(root).expanduser()
 
 
+def enable_compilation_cache(config, min_compile_time_s: float | None = None) -> str:
+    """JAX's persistent compilation cache in `<cache>/xla`, so a resumed run or a second
+    `unimate animate` skips compiling; `$JAX_COMPILATION_CACHE_DIR` wins. Returns the folder."""
+    import jax
+
+    if os.environ.get("JAX_COMPILATION_CACHE_DIR"):
+        return os.environ["JAX_COMPILATION_CACHE_DIR"]
+    path = str(cache_root(config) / "xla")
+    jax.config.update("jax_compilation_cache_dir", path)
+    if min_compile_time_s is not None:
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", float(min_compile_time_s))
+    return path
+
+
 def model_and_loss(config):
     """(model, init_params(key) -> boxed params, loss_fn(params, batch, rng) -> (loss, terms)).
 
