@@ -196,17 +196,17 @@ def test_spec_rope_linear_is_relative_prop1():
     s = jnp.asarray(rng.normal(size=(4, m)), jnp.float32)
     w = mod.init(jax.random.key(0), s)
     angles = lambda x: mod.apply(w, x)
-    q = jnp.asarray(rng.normal(size=(4, 1, hd)), jnp.float32)
-    k = jnp.asarray(rng.normal(size=(4, 1, hd)), jnp.float32)
-    dots = jnp.einsum("ihd,jhd->ij", rotate(q, angles(s)), rotate(k, angles(s)))
+    q = jnp.asarray(rng.normal(size=(1, 4, hd)), jnp.float32)  # (H, L, Dh), heads-major
+    k = jnp.asarray(rng.normal(size=(1, 4, hd)), jnp.float32)
+    dots = jnp.einsum("hid,hjd->ij", rotate(q, angles(s)), rotate(k, angles(s)))
     shift = jnp.asarray(rng.normal(size=(1, m)) * 3.0, jnp.float32)
-    dots_shifted = jnp.einsum("ihd,jhd->ij", rotate(q, angles(s + shift)), rotate(k, angles(s + shift)))
+    dots_shifted = jnp.einsum("hid,hjd->ij", rotate(q, angles(s + shift)), rotate(k, angles(s + shift)))
     np.testing.assert_allclose(dots_shifted, dots, atol=1e-4)
     # <R(s_i) q, R(s_j) k> = q^T R(s_j - s_i) k, i.e. <q, R(s_j - s_i) k> for the transposed form.
     i, j = 1, 3
-    rel = rotate(k[j][None], angles(s[j] - s[i])[None])
-    np.testing.assert_allclose(float(jnp.sum(q[i] * rel)), float(dots[i, j]), atol=1e-4)
-    assert float(jnp.abs(dots - jnp.einsum("ihd,jhd->ij", q, k)).max()) > 1e-2  # rotation acts
+    rel = rotate(k[:, j][:, None], angles(s[j] - s[i])[None])
+    np.testing.assert_allclose(float(jnp.sum(q[:, i] * rel[:, 0])), float(dots[i, j]), atol=1e-4)
+    assert float(jnp.abs(dots - jnp.einsum("hid,hjd->ij", q, k)).max()) > 1e-2  # rotation acts
 
 
 def test_signnet_is_sign_invariant():
@@ -267,15 +267,24 @@ def test_ablation_switches_remove_their_params():
 
 def test_attention_impls_agree():
     rng = np.random.default_rng(0)
-    q, k, v = (jnp.asarray(rng.normal(size=(2, 3, 5, 2, 8)), jnp.float32) for _ in range(3))
+    q, k, v = (jnp.asarray(rng.normal(size=(2, 3, 2, 5, 8)), jnp.float32) for _ in range(3))  # (B, F, H, L, Dh)
     bias = jnp.asarray(rng.normal(size=(2, 1, 2, 5, 5)), jnp.float32)
     mask = jnp.asarray(np.array([1, 1, 1, 0, 1], bool))[None, None, None, None, :]
     a = attention(q, k, v, bias, mask, impl="xla")
     b = attention(q, k, v, bias, mask, impl="fused")
     np.testing.assert_allclose(a, b, atol=1e-5)
+    # the textbook formula, softmax(q k^T / sqrt(d) + bias) v over the allowed keys only
+    logits = np.einsum("...hqd,...hkd->...hqk", q, k) / np.sqrt(8) + np.asarray(bias)
+    logits = np.where(np.asarray(mask), logits, -np.inf)
+    w = np.exp(logits - logits.max(-1, keepdims=True))
+    ref = np.einsum("...hqk,...hkd->...hqd", w / w.sum(-1, keepdims=True), v)
+    np.testing.assert_allclose(a, ref, atol=1e-5)
     # masked key really has no influence
-    v2 = v.at[..., 3, :, :].set(100.0)
+    v2 = v.at[..., 3, :].set(100.0)
     np.testing.assert_allclose(attention(q, k, v2, bias, mask), a, atol=1e-5)
+    # a fully masked row: uniform weights over the keys, not NaN
+    out = attention(q, k, v, None, jnp.zeros((5,), bool))
+    np.testing.assert_allclose(out, np.broadcast_to(np.asarray(v).mean(-2, keepdims=True), out.shape), atol=1e-5)
 
 
 def test_fused_and_bf16_models_match_reference(cfg, apply, params):

@@ -35,8 +35,10 @@ class MultiHeadAttention(nn.Module):
     def __call__(self, x_q, x_kv, angles_q=None, angles_k=None, bias=None, mask=None,
                  return_attention: bool = False):
         hd = self.d_model // self.num_heads
-        proj = lambda name: dense((self.num_heads, hd), ("embed", "heads", "kv"), name=name, dtype=self.dtype)
-        q, k, v = proj("query")(x_q), proj("key")(x_kv), proj("value")(x_kv)
+        # (..., L, d) -> (..., H, L, Dh): heads-major, the layout `attention` runs fastest in.
+        proj = lambda name, x: jnp.swapaxes(dense((self.num_heads, hd), ("embed", "heads", "kv"), name=name,
+                                                  dtype=self.dtype)(x), -2, -3)
+        q, k, v = proj("query", x_q), proj("key", x_kv), proj("value", x_kv)
         q = RMSNorm(axis_name="kv", name="q_norm")(q)
         k = RMSNorm(axis_name="kv", name="k_norm")(k)
         if angles_q is not None:
@@ -44,7 +46,7 @@ class MultiHeadAttention(nn.Module):
         if return_attention:
             self.sow("intermediates", "attention", attention_weights(q, k, bias, mask))
         out = attention(q, k, v, bias=bias, mask=mask, impl=self.impl)
-        return dense(self.d_model, ("heads", "kv", "embed"), axis=(-2, -1), name="out",
+        return dense(self.d_model, ("heads", "kv", "embed"), axis=(-3, -1), name="out",
                      dtype=self.dtype, zero=self.zero_out)(out)
 
 

@@ -18,11 +18,11 @@ def rotate(x, angles):
     """Applies the block-diagonal RoPE rotation.
 
     Args:
-      x: (..., L, H, Dh) queries or keys.
+      x: (..., H, L, Dh) queries or keys (heads-major, as `attention.attention`).
       angles: (..., L, Dh/2), broadcast over heads.
     """
-    cos = jnp.cos(angles)[..., None, :].astype(x.dtype)
-    sin = jnp.sin(angles)[..., None, :].astype(x.dtype)
+    cos = jnp.cos(angles)[..., None, :, :].astype(x.dtype)
+    sin = jnp.sin(angles)[..., None, :, :].astype(x.dtype)
     x0, x1 = x[..., 0::2], x[..., 1::2]
     y0 = cos * x0 + sin * x1
     y1 = -sin * x0 + cos * x1
