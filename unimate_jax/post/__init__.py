@@ -1,4 +1,5 @@
 """Post-processes on decoded clips (numpy; no JAX at import)."""
+from unimate_jax.post.foot_lock import ContactSegment, FootLockError, FootLockInfo, contact_joints, foot_lock
 from unimate_jax.post.ground import clamp_to_ground
 
-__all__ = ["clamp_to_ground"]
+__all__ = ["ContactSegment", "FootLockError", "FootLockInfo", "clamp_to_ground", "contact_joints", "foot_lock"]

@@ -1,0 +1,276 @@
+"""Foot locking (appendix, foot-locking post-process): pin planted feet with damped least squares IK.
+
+Per contact joint (`unimate_jax.eval.foot_contact.contact_joints`):
+
+1. contact labels: frames with height h < 0.05 L and horizontal displacement d < 0.025 L per
+   30 FPS frame (L = rest root height, the thresholds of the foot-sliding metrics);
+2. a 5-frame median filter over the binary labels, then contact segments shorter than 3 frames
+   are dropped;
+3. each segment's anchor: the joint's mean horizontal position over the segment, projected onto
+   the ground plane (height = the lowest rest-pose joint);
+4. damped least squares IK over the joint's up to three parent joints (never the root) brings it
+   to the anchor in every frame of the segment; the root trajectory, the contact joint's own
+   rotation and every other chain are untouched;
+5. the correction is blended in before and out after each segment over 5 frames (the IK target
+   moves linearly from the joint's own position to the anchor, weights 1/6 .. 5/6), so inside a
+   segment the joint does not slide at all and there is no pop at its edges.
+
+Only local rotations change, so bone lengths (and per-frame translation channels) stay exact.
+Frames farther than the blend width from every segment are returned bit-identical
+(`FootLockInfo.changed_frames`). A rig without contact joints (snake, fish, robot arm) or with a
+flat rest pose is returned unchanged, with `FootLockInfo.reason` saying why: foot locking is
+meant to run on any generated clip, and "nothing to lock" is not an error.
+"""
+from __future__ import annotations
+
+import dataclasses
+from typing import Sequence
+
+import numpy as np
+
+from unimate_jax import kinematics
+from unimate_jax import rotations as rot
+from unimate_jax.errors import UnimateError
+from unimate_jax.eval.foot_contact import (HEIGHT_THRESHOLD, SKATE_THRESHOLD, contact_joints, ground_height,
+                                           heights_and_displacements, rest_root_height)
+
+FILTER_WINDOW = 5  # median filter over the contact labels, frames
+MIN_SEGMENT = 3  # shortest kept contact segment, frames
+BLEND_FRAMES = 5  # linear blend in / out at each segment edge, frames
+MAX_PARENTS = 3  # IK chain: the contact joint's parents, at most this many
+
+
+class FootLockError(UnimateError, ValueError):
+    """Bad foot-locking input: names that do not match the skeleton, NaN, bad parameters."""
+
+
+@dataclasses.dataclass(frozen=True)
+class ContactSegment:
+    """Frames [start, stop) of one contact joint pinned to `anchor` (3,) world position."""
+
+    joint: int
+    start: int
+    stop: int
+    anchor: tuple[float, float, float]
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class FootLockInfo:
+    """What foot locking found and did.
+
+    Attributes:
+      contact_joints: (C,) joint indices considered.
+      contacts: (T, C) bool final contact labels (filtered, short segments dropped).
+      weights: (T, C) lock weight: 1 inside segments, the linear blend next to them, else 0.
+      segments: the contact segments with their anchors.
+      root_height: L, the length unit of the thresholds.
+      ground: height of the ground plane along `up`.
+      max_error: largest distance, in L, between a locked joint and its IK target (0 when
+        nothing was locked; above the tolerance only where a target is out of the chain's reach).
+      reason: why nothing was locked ("" when something could be).
+    """
+
+    contact_joints: tuple[int, ...]
+    contacts: np.ndarray
+    weights: np.ndarray
+    segments: tuple[ContactSegment, ...]
+    root_height: float
+    ground: float
+    max_error: float
+    reason: str = ""
+
+    @property
+    def changed_frames(self) -> np.ndarray:
+        """(T,) bool frames whose rotations may differ from the input."""
+        return self.weights.any(axis=1)
+
+
+def _median_filter(labels: np.ndarray, window: int) -> np.ndarray:
+    """(T,) binary median over `window` frames (a majority vote), edges padded by repetition."""
+    half = window // 2
+    padded = np.pad(labels.astype(np.int32), (half, half), mode="edge")
+    return np.lib.stride_tricks.sliding_window_view(padded, window).sum(axis=-1) * 2 > window
+
+
+def contact_segments(raw, window: int = FILTER_WINDOW,
+                     min_frames: int = MIN_SEGMENT) -> list[tuple[int, int]]:
+    """[start, stop) contact segments of one joint from its raw (T,) per-frame contact labels.
+
+    The labels are median-filtered over `window` frames (isolated pops inside a contact are
+    filled, isolated touches removed), then runs shorter than `min_frames` are dropped (a
+    majority filter can still leave 1-2 frame runs, e.g. on alternating labels).
+    """
+    filtered = _median_filter(np.asarray(raw, dtype=bool), window)
+    edges = np.diff(np.concatenate([[0], filtered.astype(np.int8), [0]]))
+    runs = zip(np.nonzero(edges == 1)[0].tolist(), np.nonzero(edges == -1)[0].tolist())
+    return [(a, b) for a, b in runs if b - a >= min_frames]
+
+
+def _chain(parents, joint: int, max_parents: int) -> list[int]:
+    """Up to `max_parents` ancestors of `joint`, nearest first, stopping before the root."""
+    out, j = [], joint
+    while len(out) < max_parents and j != 0 and parents[j] != 0:
+        j = int(parents[j])
+        out.append(j)
+    return out
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    """(..., 3) -> (..., 3, 3) with skew(v) @ w = v x w."""
+    z = np.zeros(v.shape[:-1])
+    x, y, w = v[..., 0], v[..., 1], v[..., 2]
+    return np.stack([np.stack([z, -w, y], -1), np.stack([w, z, -x], -1), np.stack([-y, x, z], -1)], -2)
+
+
+def _solve_ik(parents, quats, trans, contact, dof, influence, free, targets, *, damping, iterations,
+              tolerance, max_step=0.5):
+    """Damped least squares IK for every frame at once; returns (quats, final error per frame).
+
+    Args:
+      quats: (F, J, 4) local rotations (modified copy is returned).
+      trans: (F, J, 3) local translations (never changed).
+      contact: (C,) target joints; dof: (K,) joints whose rotations may change.
+      influence: (C, K) bool, dof k is a strict ancestor of contact c (rotating it moves c).
+      free: (F, K) bool, dof k may move in frame f.
+      targets: (F, C, 3) target positions; all lengths (trans, targets, tolerance, damping) in
+        one unit, the rest root height, so that damping and tolerance mean the same on any rig.
+    """
+    q = quats.copy()
+    mask = influence[None] & free[:, None, :]  # (F, C, K)
+    c, k = len(contact), len(dof)
+    eye = np.eye(3 * c) * damping ** 2
+    todo = np.arange(q.shape[0])
+    error = np.zeros(q.shape[0])
+    for it in range(iterations + 1):
+        world_rot, world_pos = kinematics.forward_kinematics(parents, q[todo], trans[todo])
+        e = targets[todo] - world_pos[:, contact]  # (F', C, 3)
+        err = np.linalg.norm(e, axis=-1).max(axis=-1)
+        error[todo] = err
+        keep = err > tolerance
+        if not keep.any() or it == iterations:
+            break
+        todo, e = todo[keep], e[keep]
+        world_rot, world_pos = world_rot[keep], world_pos[keep]
+        # A world-frame rotation w about joint k moves contact c by w x (p_c - p_k).
+        lever = world_pos[:, contact][:, :, None] - world_pos[:, dof][:, None, :]  # (F', C, K, 3)
+        jac = -_skew(lever) * mask[todo][..., None, None]  # (F', C, K, 3, 3)
+        jac = jac.transpose(0, 1, 3, 2, 4).reshape(len(todo), 3 * c, 3 * k)
+        x = np.linalg.solve(jac @ jac.transpose(0, 2, 1) + eye, e.reshape(len(todo), 3 * c, 1))
+        omega = (jac.transpose(0, 2, 1) @ x).reshape(len(todo), k, 3)
+        angle = np.linalg.norm(omega, axis=-1, keepdims=True)
+        omega *= np.minimum(1.0, max_step / np.maximum(angle, 1e-12))  # stay in the linear regime
+        # exp(w) W_k = W_k exp(W_k^T w): the world increment as a right-multiplied local one.
+        local = np.einsum("fkji,fkj->fki", world_rot[:, dof], omega)
+        q[todo[:, None], dof[None]] = rot.quat_normalize(
+            rot.quat_mul(q[todo][:, dof], rot.axis_angle_to_quat(local)))
+    return q, error
+
+
+def foot_lock(animation, standard_names: Sequence[str], *, up: int = 1,
+              height_threshold: float = HEIGHT_THRESHOLD, skate_threshold: float = SKATE_THRESHOLD,
+              filter_window: int = FILTER_WINDOW, min_frames: int = MIN_SEGMENT,
+              blend_frames: int = BLEND_FRAMES, max_parents: int = MAX_PARENTS, damping: float = 0.1,
+              iterations: int = 50, tolerance: float = 1e-4):
+    """Locks the planted contact joints of a clip (module docstring).
+
+    Args:
+      animation: an `Animation` (y up unless `up` says otherwise).
+      standard_names: the J standardised joint names (`names.standardize` of the raw names).
+      up: the vertical axis.
+      height_threshold, skate_threshold: contact thresholds in rest root heights (appendix:
+        0.05 and 0.025 per 30 FPS frame).
+      filter_window: median filter width over the contact labels (odd, frames).
+      min_frames: shortest contact segment kept (frames).
+      blend_frames: frames of linear blend before and after each segment.
+      max_parents: joints of the IK chain above the contact joint (the root is never one).
+      damping: the DLS damping lambda, in rest root heights.
+      iterations, tolerance: IK iteration cap and target tolerance (in rest root heights).
+    Returns:
+      (animation with the new local rotations, FootLockInfo).
+    """
+    skel = animation.skeleton
+    j, t = skel.num_joints, animation.num_frames
+    if len(standard_names) != j:
+        raise FootLockError(f"got {len(standard_names)} joint names for a {j}-joint skeleton")
+    if not (np.isfinite(animation.rotations).all() and np.isfinite(animation.root_positions).all()
+            and np.isfinite(animation.translations()).all()):
+        raise FootLockError("animation contains NaN or inf values")
+    if up not in (0, 1, 2):
+        raise FootLockError(f"up must be an axis 0, 1 or 2, got {up}")
+    if filter_window < 1 or filter_window % 2 == 0:
+        raise FootLockError(f"filter_window must be a positive odd number of frames, got {filter_window}")
+    if min_frames < 1 or blend_frames < 0 or max_parents < 1 or damping <= 0 or iterations < 1:
+        raise FootLockError("min_frames, max_parents and iterations must be >= 1, blend_frames >= 0 "
+                            "and damping > 0")
+    parents = skel.parents
+    contact = contact_joints(standard_names, parents)
+    rest = skel.rest_positions
+    ground, length = ground_height(rest, up), rest_root_height(rest, up)
+    c = len(contact)
+
+    def unchanged(reason: str):
+        return animation, FootLockInfo(contact, np.zeros((t, c), bool), np.zeros((t, c)), (), length, ground,
+                                       0.0, reason)
+
+    if not contact:
+        return unchanged("no contact joints (no Foot/Toe/Ball/Paw/Hoof/Pastern joint names)")
+    if length <= 0.0:
+        return unchanged("the rest pose is flat (no root height to measure contact in)")
+    if t < 2:
+        return unchanged("a single frame has no motion to lock")
+    chains = [_chain(parents, joint, max_parents) for joint in contact]
+
+    world_pos = kinematics.world_positions(animation)
+    h, d = heights_and_displacements(world_pos, contact, length, ground=ground, up=up, fps=animation.fps)
+    raw = (h < height_threshold) & (d < skate_threshold)
+
+    horizontal = [a for a in range(3) if a != up]
+    frames = np.arange(t)
+    contacts = np.zeros((t, c), bool)
+    weights = np.zeros((t, c))
+    targets = world_pos[:, list(contact)].copy()  # a weight-0 joint is held where it is
+    segments = []
+    for col, joint in enumerate(contact):
+        if not chains[col]:
+            continue  # a foot hanging off the root has no chain to move
+        runs = contact_segments(raw[:, col], filter_window, min_frames)
+        if not runs:
+            continue
+        anchors, ramps = [], []
+        for a, b in runs:
+            anchor = np.empty(3)
+            anchor[horizontal] = world_pos[a:b, joint][:, horizontal].mean(axis=0)
+            anchor[up] = ground
+            segments.append(ContactSegment(joint, a, b, tuple(float(v) for v in anchor)))
+            contacts[a:b, col] = True
+            anchors.append(anchor)
+            # Distance in frames outside [a, b); 1 - k / (blend + 1) gives blend steps strictly in (0, 1).
+            k = np.where(frames < a, a - frames, np.where(frames >= b, frames - b + 1, 0))
+            ramps.append(np.clip(1.0 - k / (blend_frames + 1.0), 0.0, 1.0))
+        ramps, anchors = np.stack(ramps, 1), np.stack(anchors)  # (T, S), (S, 3)
+        total = ramps.sum(axis=1)
+        inside = contacts[:, col]
+        # Inside a segment: its own anchor. Between segments whose blends overlap: the
+        # weight-normalised mix of their anchors, so the target never jumps past an anchor.
+        mix = ramps @ anchors
+        own = np.where(total[:, None] > 1.0, mix / np.maximum(total, 1e-12)[:, None],
+                       mix + (1.0 - total)[:, None] * world_pos[:, joint])
+        own[inside] = anchors[np.argmax(ramps[inside], axis=1)]
+        weights[:, col] = np.minimum(total, 1.0)
+        targets[:, col] = own
+    if not segments:
+        return unchanged(f"no contact segment of at least {min_frames} frames")
+
+    active = np.nonzero(weights.any(axis=1))[0]
+    dof = np.array(sorted({k for ch in chains for k in ch}), dtype=np.int64)
+    anc = skel.ancestor_matrix()  # anc[i, k]: k is i or an ancestor of i
+    influence = anc[np.asarray(contact)][:, dof] & (dof[None, :] != np.asarray(contact)[:, None])
+    owns = np.array([[k in ch for k in dof] for ch in chains])  # (C, K) dof belongs to c's chain
+    free = (weights[active][:, :, None] > 0) & owns[None]  # (F, C, K)
+    quats, error = _solve_ik(parents, animation.rotations[active], animation.translations()[active] / length,
+                             np.asarray(contact), dof, influence, free.any(axis=1), targets[active] / length,
+                             damping=damping, iterations=iterations, tolerance=tolerance)
+    rotations = animation.rotations.copy()
+    rotations[active] = quats
+    info = FootLockInfo(contact, contacts, weights, tuple(segments), length, ground, float(error.max()))
+    return animation.replace(rotations=rotations), info
