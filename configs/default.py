@@ -22,15 +22,14 @@ HELD_OUT_STYLES = ("blender",)
 
 def model_overrides() -> dict:
     return dict(num_blocks=4, d_model=96, num_heads=4, ffn_dim=384, d_e=32, m=8, signnet_hidden=16,
-                n_q=4, text_dim=384, name_dim=384, max_hops=16, max_depth=16,
-                joint_buckets=(16, 24, 32, 40, 48, 64, 96, 128), num_frames=60)
+                n_q=4, text_dim=384, name_dim=384, max_hops=16, max_depth=16, num_frames=60)
 
 
 def get_config(arg: str = ""):
     config = config_lib.base_config(**model_overrides())
     train_lib.add_sections(
         config,
-        train=dict(steps=1200, batch_size=8, learning_rate=7e-4, log_every=10, checkpoint_every=100,
+        train=dict(steps=2400, batch_size=8, learning_rate=7e-4, log_every=10, checkpoint_every=100,
                    warmup_fraction=0.03),
         data=dict(text_encoder="minilm", num_frames=60, prefetch=1,
                   zoo_families=tuple(f for f in zoo.FAMILIES if f not in HELD_OUT_FAMILIES),

@@ -46,6 +46,7 @@ import numpy as np
 from unimate_jax.data import augment as augment_lib
 from unimate_jax.data.sampler import BalancedSampler
 from unimate_jax.errors import UnimateError
+from unimate_jax.model.config import DEFAULT_JOINT_BUCKETS
 
 
 class LoaderError(UnimateError, ValueError):
@@ -58,7 +59,7 @@ def default_config():
     return ml_collections.ConfigDict(dict(
         global_batch_size=8,
         num_frames=60,
-        joint_buckets=(16, 32, 64, 96, 128),
+        joint_buckets=DEFAULT_JOINT_BUCKETS,
         text_length=32,
         text_dim=32,  # width of the fallback HashingTextEncoder (match model text/name dims)
         alpha=0.5,

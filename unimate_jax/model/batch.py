@@ -12,9 +12,9 @@ import numpy as np
 from flax import struct
 
 from unimate_jax.errors import UnimateError
+from unimate_jax.model.config import DEFAULT_JOINT_BUCKETS
 from unimate_jax.skeleton import REL_PAD, Descriptors
 
-DEFAULT_JOINT_BUCKETS = (16, 32, 64, 96, 128)
 
 
 class BatchError(UnimateError, ValueError):

@@ -13,6 +13,10 @@ import ml_collections
 
 from unimate_jax.errors import ConfigError  # re-exported: `model.config.ConfigError` is the same class
 
+# Multiples of 8 up to 64, then of 16: a 41-joint rig runs at 48 joints (not 64), at most 15
+# padded joints above 64, and never more than 12 compiled shapes per (batch, frames).
+DEFAULT_JOINT_BUCKETS = (8, 16, 24, 32, 40, 48, 56, 64, 80, 96, 112, 128)
+
 
 def model_config(**overrides) -> ml_collections.ConfigDict:
     """The `model` section (paper defaults: appendix "Architecture")."""
@@ -30,7 +34,7 @@ def model_config(**overrides) -> ml_collections.ConfigDict:
     m.feature_dim = 12
     m.max_hops = 32             # hop distances are clipped here; max_hops + 1 = padded pairs
     m.max_depth = 32
-    m.joint_buckets = (16, 32, 64, 96, 128)
+    m.joint_buckets = DEFAULT_JOINT_BUCKETS   # padded joint counts: one compile each
     m.num_frames = 60           # default clip length (benchmarks, sampling, info)
     m.rope_base = 10000.0
     m.use_graph_bias = True
