@@ -9,6 +9,11 @@
 Determinism: clip k of a request starts from noise drawn by numpy from (seed, k) on the clip's
 real joints only, so a clip does not depend on what else shares its batch or on its padding.
 
+Known values (`Request.known` / `known_mask` / `frame`): entries held on the sampler's linear
+path and reproduced exactly by the decoder; the applications (keyframes, in-betweening,
+editing, expansion) in `unimate_jax.applications` build them. A chunk without any runs the
+plain sampler; a chunk with some passes all-False masks for the others (one compile each).
+
     from unimate_jax.animate import Animator
     animator = Animator.load()                                # the bundled default model
     clips = animator.animate("rig.glb", ["a dog walks forward"], samples=2)
@@ -64,13 +69,26 @@ class Rig:
 
 @dataclasses.dataclass(frozen=True)
 class Request:
-    """One clip to generate: a rig, a prompt, a seed, the sample index and the frame count."""
+    """One clip to generate: a rig, a prompt, a seed, the sample index and the frame count.
+
+    Known values (keyframes, in-betweening, editing, expansion; `unimate_jax.applications`):
+      known: optional (frames, J, 12) features in the model's normalised feature space
+        (`stats.normalize` of `motion.encode` in the clip's canonical frame).
+      known_mask: (frames, J) bool, where `known` is held: the sampler keeps those entries on
+        the linear path and the decoded clip reproduces them exactly (the float64 `known` is
+        decoded there, and the root is pinned at frames whose root is held).
+      frame: the clip's canonical frame as a `motion.CanonicalTransform` of the asset's frame
+        (None: the rig's rest frame, `rig.canonical.transform`); decoding maps back with it.
+    """
 
     rig: Rig
     prompt: str
     seed: int = 0
     sample: int = 0
     frames: int = 60
+    known: np.ndarray | None = dataclasses.field(default=None, compare=False)
+    known_mask: np.ndarray | None = dataclasses.field(default=None, compare=False)
+    frame: object = dataclasses.field(default=None, compare=False)
 
 
 def clip_noise(seed: int, sample: int, frames: int, joints: int, bucket: int) -> np.ndarray:
@@ -78,6 +96,46 @@ def clip_noise(seed: int, sample: int, frames: int, joints: int, bucket: int) ->
     out = np.zeros((frames, bucket, 12), np.float32)
     rng = np.random.default_rng([int(seed) & 0xFFFFFFFF, int(sample), 0xA417])
     out[:, :joints] = rng.standard_normal((frames, joints, 12), dtype=np.float32)
+    return out
+
+
+def _check_known(request: Request, index: int, t: int) -> None:
+    """AnimateError unless a request's known values and mask have the clip's shapes."""
+    if request.known is None and request.known_mask is None:
+        return
+    j = request.rig.num_joints
+    if request.known is None or request.known_mask is None:
+        raise AnimateError(f"request {index}: known values need both `known` and `known_mask`")
+    known, mask = np.asarray(request.known), np.asarray(request.known_mask)
+    if known.shape != (t, j, 12) or mask.shape != (t, j):
+        raise AnimateError(f"request {index}: known values of shape {known.shape} and mask "
+                           f"{mask.shape}; the clip needs ({t}, {j}, 12) and ({t}, {j})")
+    if not np.all(np.isfinite(known)):
+        raise AnimateError(f"request {index}: known values contain NaN or inf")
+
+
+def _known_arrays(requests, frames: int, bucket: int) -> tuple[np.ndarray, np.ndarray]:
+    """(B, T, bucket, 12) float32 known values and (B, T, bucket) mask, all-False for requests
+    without known values and on padded joints."""
+    values = np.zeros((len(requests), frames, bucket, 12), np.float32)
+    mask = np.zeros((len(requests), frames, bucket), bool)
+    for n, r in enumerate(requests):
+        if r.known is not None:
+            j = r.rig.num_joints
+            values[n, :, :j] = r.known
+            mask[n, :, :j] = np.asarray(r.known_mask, bool)
+    return values, mask
+
+
+def _pin_root(root: np.ndarray, target: np.ndarray, held: np.ndarray) -> np.ndarray:
+    """Root path through `target` at the held frames: the decoded path (any root trajectory
+    mode) plus a piecewise-linear correction between held frames (constant beyond them)."""
+    idx = np.flatnonzero(held)
+    frames = np.arange(len(root))
+    err = target[idx] - root[idx]
+    fix = np.stack([np.interp(frames, idx, err[:, d]) for d in range(3)], axis=1)
+    out = root + fix
+    out[held] = target[held]
     return out
 
 
@@ -216,7 +274,9 @@ class Animator:
 
         groups: dict[tuple, list[int]] = {}
         for i, r in enumerate(requests):
-            groups.setdefault((r.rig.bucket, self.check_frames(r.frames)), []).append(i)
+            t = self.check_frames(r.frames)
+            _check_known(r, i, t)
+            groups.setdefault((r.rig.bucket, t), []).append(i)
         out: list = [None] * len(requests)
         for (bucket, t), members in groups.items():
             size = batch_size or len(members)
@@ -230,6 +290,8 @@ class Animator:
                 k = [row_of[prompts[r.prompt]] for r in reqs]
                 noise = np.stack([clip_noise(r.seed, r.sample, t, r.rig.num_joints, bucket) for r in reqs])
                 args = (skel, tokens[k], tmask[k], np.ones((len(reqs), t), bool), noise)
+                if any(r.known is not None for r in reqs):  # the known-values variant, only here
+                    args += _known_arrays(reqs, t, bucket)
                 x = self._run(args, steps, cfg, timings)
                 t1 = time.perf_counter()
                 for n, i in enumerate(chunk):
@@ -242,10 +304,11 @@ class Animator:
         import jax
         import jax.numpy as jnp
 
-        skel, tokens, tmask, fmask, noise = args
-        call = (self.params, jax.random.key(0), skel, tokens, tmask, fmask, None, None,
-                jnp.asarray(cfg, jnp.float32), noise)
-        key = (noise.shape, tokens.shape, steps)
+        skel, tokens, tmask, fmask, noise, *known = args
+        known_values, known_mask = known or (None, None)
+        call = (self.params, jax.random.key(0), skel, tokens, tmask, fmask, known_values,
+                known_mask, jnp.asarray(cfg, jnp.float32), noise)
+        key = (noise.shape, tokens.shape, steps, bool(known))
         t0 = time.perf_counter()
         if key not in self._compiled:
             self._compiled[key] = self._sample.jitted.lower(*call, num_steps=steps).compile()
@@ -262,12 +325,28 @@ class Animator:
         feats = self.stats.denormalize(x[:, : rig.num_joints].astype(np.float64))
         if not np.all(np.isfinite(feats)):
             raise AnimateError("the model produced non-finite values (damaged checkpoint?)")
+        held_root = np.zeros(len(feats), bool)
+        if request.known is not None:  # held entries: the float64 known values, not the f32 ones
+            mask = np.asarray(request.known_mask, bool)
+            known = self.stats.denormalize(np.asarray(request.known, np.float64))
+            feats = np.where(mask[..., None], known, feats)
+            held_root = mask[:, 0]
         anim = motion.decode(feats, rig.canonical_skeleton, fps=30.0, name=request.prompt[:64],
                              root=self.root_trajectory)
+        if held_root.any():
+            anim = anim.replace(root_positions=_pin_root(anim.root_positions, feats[:, 0, :3], held_root))
         if self.ground_clamp:  # canonical frame: y up, the rest pose's lowest joint is the floor
             from unimate_jax.post import clamp_to_ground
 
-            anim, _ = clamp_to_ground(anim)
+            clamped, lift = clamp_to_ground(anim)
+            if held_root.any():  # a held root stays where it was given
+                root = anim.root_positions.copy()
+                root[:, 1] += np.where(held_root, 0.0, lift)
+                clamped = anim.replace(root_positions=root)
+            anim = clamped
+        if request.frame is not None:
+            return motion.Canonical(anim, request.frame, rig.facing, 30.0).to_source(
+                anim, skeleton=rig.skeleton)
         return rig.canonical.to_source(anim, skeleton=rig.skeleton)
 
     def animate(self, asset, prompts, *, frames=None, seed: int = 0, steps=None, cfg=None,

@@ -104,14 +104,18 @@ def animate_main(argv=None) -> int:
     p.add_argument("--samples", type=_positive(int), default=1, help="clips per prompt")
     p.add_argument("--preview", help="also render a preview .gif (or .mp4 with ffmpeg)")
     _common_args(p)
+    from unimate_jax import applications_cli  # --keyframes-from/--at/--clip, --chain/--overlap
+
+    applications_cli.add_animate_args(p)
     args = p.parse_args(argv)
+    applications_cli.check_animate_args(args)
 
     src = _check_input(args.asset)
     out = _check_output(pathlib.Path(args.out))
     if out.suffix.lower() == ".bvh" and src.suffix.lower() != ".bvh":
         print(f"note: writing a BVH of the skeleton only (the mesh of {src.name} is not in it)",
               file=sys.stderr)
-    n = len(args.prompt) * args.samples
+    n = applications_cli.animate_outputs(args)
     paths = output_paths(out, n)
     previews = []
     if args.preview:
@@ -126,6 +130,7 @@ def animate_main(argv=None) -> int:
     timings = {}
     t0 = time.perf_counter()
     asset, source_file = io.load_source(src)
+    keyframes = applications_cli.prepare_keyframes(args, asset) if args.keyframes_from else None
     timings["load asset"] = time.perf_counter() - t0
     animator, timings["imports"], timings["checkpoint"] = _load_animator(args.checkpoint)
     mf = animator.model_file
@@ -140,8 +145,11 @@ def animate_main(argv=None) -> int:
           f"{len(asset.vertices)} vertices)")
     print(f"facing pair: {pair}")
     print(f"checkpoint: {mf.source} (step {mf.step}, {mf.param_count:,} params)")
-    clips = animator.animate(rig, args.prompt, frames=args.frames, seed=args.seed,
-                             steps=args.steps, cfg=args.cfg, samples=args.samples)
+    if args.chain or keyframes:
+        clips = applications_cli.animate_clips(animator, rig, args, keyframes)
+    else:
+        clips = animator.animate(rig, args.prompt, frames=args.frames, seed=args.seed,
+                                 steps=args.steps, cfg=args.cfg, samples=args.samples)
     for key in ("text", "compile", "sample", "decode"):
         timings[key] = animator.timings.get(key, 0.0)
     t1 = time.perf_counter()
@@ -152,7 +160,7 @@ def animate_main(argv=None) -> int:
         from unimate_jax.preview import render_preview
 
         t1 = time.perf_counter()
-        prompts = [pr for pr in args.prompt for _ in range(args.samples)]
+        prompts = applications_cli.animate_titles(args)
         for clip, path, prompt in zip(clips, previews, prompts):
             render_preview(path, clip, asset if len(asset.vertices) else None, title=prompt)
         timings["preview"] = time.perf_counter() - t1

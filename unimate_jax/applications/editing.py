@@ -1,0 +1,91 @@
+"""Text-guided motion editing (paper Sec. 5.5): chosen joints resampled under a new prompt,
+every other joint keeps the source motion exactly.
+
+The edited clip is the source window (frames `start` .. `start + frames - 1` at 30 fps) in its
+own canonical frame (anchored at the window's first frame); every (frame, joint) outside the
+selection is held, so the kept joints' local rotations (and the root path, unless the root is
+selected) are the source's, and every kept joint whose ancestors are all kept stays exactly
+where it was in the asset's frame. Joints come from `unimate_jax.joint_groups`: group names
+(`upper_body`, `left_arm`, `tail`, ...) and raw joint names.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from unimate_jax.animation import Animation
+from unimate_jax.applications.frames import (ApplicationError, clip_frame, known_features,
+                                             load_motion, match_rig)
+from unimate_jax.applications.keyframes import _prompts, _rig
+from unimate_jax.applications.plan import Plan
+
+
+def selected_joints(rig, joints) -> tuple[int, ...]:
+    """BFS indices chosen by `joints`: a spec string or names for `joint_groups.resolve_joints`,
+    a sequence of int indices, or a (J,) bool mask."""
+    from unimate_jax import joint_groups
+
+    j = rig.num_joints
+    arr = None if isinstance(joints, str) else np.asarray(joints)
+    if arr is not None and arr.dtype == bool:
+        if arr.shape != (j,):
+            raise ApplicationError(f"joint mask of shape {arr.shape}, the rig has {j} joints")
+        return tuple(int(i) for i in np.flatnonzero(arr))
+    if arr is not None and arr.size and np.issubdtype(arr.dtype, np.integer):
+        bad = [int(i) for i in arr.ravel() if not 0 <= i < j]
+        if bad:
+            raise ApplicationError(f"joint index {bad[0]} outside the rig's 0..{j - 1}")
+        return tuple(sorted(set(int(i) for i in arr.ravel())))
+    return joint_groups.resolve_joints(rig.skeleton, joints, rig.standard_names)
+
+
+def edit_plan(animator, rig, motion, joints, prompts, *, start: int = 0, frames: int | None = None,
+              seed: int = 0, samples: int = 1, clip=None) -> Plan:
+    """The requests of `edit` (see there) and the poses their clips hold."""
+    from unimate_jax.animate import Request
+
+    rig = _rig(animator, rig)
+    prompts = _prompts(prompts)
+    if samples < 1:
+        raise ApplicationError(f"samples must be >= 1, got {samples}")
+    src = match_rig(rig, load_motion(motion, clip, "motion to edit"), "motion to edit")
+    if not 0 <= start < src.num_frames:
+        raise ApplicationError(f"start frame {start} is outside the motion's {src.num_frames} "
+                               f"frames (0..{src.num_frames - 1} at 30 fps)")
+    t = src.num_frames - start if frames is None else int(frames)
+    if start + t > src.num_frames:
+        raise ApplicationError(f"frames {start}..{start + t - 1} run past the motion's "
+                               f"{src.num_frames} frames")
+    t = animator.check_frames(t)
+    window = src.replace(rotations=src.rotations[start:start + t],
+                         root_positions=src.root_positions[start:start + t])
+    chosen = selected_joints(rig, joints)
+    if not chosen:
+        raise ApplicationError("no joints selected to edit")
+    mask = np.ones((t, rig.num_joints), bool)
+    mask[:, list(chosen)] = False
+    transform = clip_frame(rig, window, 0)
+    known = known_features(animator, rig, window, transform)
+    reqs = [Request(rig, p, seed, k, t, known, mask, transform) for p in prompts for k in range(samples)]
+    return Plan(reqs, window, mask)
+
+
+def edit(animator, asset, motion, joints, prompts, *, start: int = 0, frames=None, seed: int = 0,
+         samples: int = 1, steps=None, cfg=None, clip=None) -> list[Animation]:
+    """The source motion with `joints` resampled under `prompts`.
+
+    Args:
+      animator: an `animate.Animator`.
+      asset: the rig (path, `io.RiggedAsset`, `Skeleton` or a prepared `Rig`).
+      motion: a motion of the same rig (path, `io.RiggedAsset` or `Animation`).
+      joints: what to resample: "upper_body", "left_arm,tail", "mixamorig:LeftArm+", a list of
+        names or indices, or a (J,) bool mask (`joint_groups`).
+      prompts: a prompt or a list of prompts (one clip per prompt and sample).
+      start, frames: the window of the motion to edit (30 fps frames; default all of it).
+      seed, samples, steps, cfg: as `Animator.animate`.
+      clip: the animation of a multi-animation file (name or index; default the last).
+    Returns:
+      `Animation`s in the asset's frame, `frames` long.
+    """
+    plan = edit_plan(animator, asset, motion, joints, prompts, start=start, frames=frames, seed=seed,
+                     samples=samples, clip=clip)
+    return plan.run(animator, steps, cfg)

@@ -1,0 +1,188 @@
+"""Motion expansion (paper Sec. 5.5): one long clip from a chain of prompts.
+
+Segment 1 is generated under prompt 1. Segment i > 1 is generated under prompt i in a canonical
+frame anchored at the first of the previous segment's last `overlap` frames (that pose's root at
+the origin, its facing along +z: root position and facing carry over), with those `overlap`
+frames held as known values at its start. The long clip is segment 1 followed by the frames
+after the overlap of every later segment: T + (n - 1) (T - overlap) frames, each held overlap
+equal to the frames it continues (to float64 rounding), so the only new thing at a join is the
+first generated frame after it. The small default model tends to snap the pose there (a one-frame
+step of about 3x the clip's median frame-to-frame change, docs/applications.md), so by default
+the first `blend` generated frames after each join are eased onto the held motion
+(`blend_join`, an inertialization blend that keeps position and velocity continuous; `blend=0`
+keeps the model's frames as they are).
+`join_report` measures the joins: the joint-velocity jump at each join against the clip's median
+frame-to-frame velocity change.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from unimate_jax import kinematics
+from unimate_jax import rotations as rot
+from unimate_jax.animation import Animation
+from unimate_jax.applications.frames import ApplicationError, clip_frame, known_features
+from unimate_jax.applications.keyframes import _rig
+
+
+def default_overlap(frames: int) -> int:
+    """Held frames per join by default: a sixth of the segment (10 of 60), at least 1."""
+    return max(1, int(frames) // 6)
+
+
+def join_frames(num_segments: int, frames: int, overlap: int) -> list[int]:
+    """Index (in the long clip) of the first generated frame after each join."""
+    return [frames + i * (frames - overlap) for i in range(num_segments - 1)]
+
+
+def chain(animator, asset, prompts, *, frames: int | None = None, overlap: int | None = None,
+          blend: int | None = None, seed: int = 0, samples: int = 1, steps=None,
+          cfg=None) -> list[Animation]:
+    """One long clip per sample from a chain of prompts (module docstring).
+
+    Args:
+      animator: an `animate.Animator`.
+      asset: the rig (path, `io.RiggedAsset`, `Skeleton` or a prepared `Rig`).
+      prompts: the segments' prompts, in order (at least one).
+      frames: frames per segment (default the model's).
+      overlap: frames of each segment held from the previous one (default `default_overlap`);
+        1 <= overlap < frames.
+      blend: generated frames after each join eased onto the held motion (`blend_join`;
+        default `default_overlap(frames)`, 0 keeps the model's frames as they are).
+      seed: segment i, sample k starts from the noise of (seed + i, k).
+      samples: independent chains, batched into one sampler call per segment.
+    Returns:
+      `samples` `Animation`s in the asset's frame, T + (n - 1) (T - overlap) frames each, named
+      "prompt 1 -> prompt 2 -> ...".
+    """
+    prompts = [prompts] if isinstance(prompts, str) else list(prompts)
+    segments = chain_segments(animator, asset, prompts, frames=frames, overlap=overlap, blend=blend,
+                              seed=seed, samples=samples, steps=steps, cfg=cfg)
+    t = segments[0][0].num_frames
+    k = default_overlap(t) if overlap is None else int(overlap)
+    name = " -> ".join(p.strip() for p in prompts)[:64]
+    out = []
+    for segs in segments:
+        rots = [segs[0].rotations] + [s.rotations[k:] for s in segs[1:]]
+        root = [segs[0].root_positions] + [s.root_positions[k:] for s in segs[1:]]
+        out.append(segs[0].replace(rotations=np.concatenate(rots), root_positions=np.concatenate(root),
+                                   name=name))
+    return out
+
+
+def chain_segments(animator, asset, prompts, *, frames: int | None = None, overlap: int | None = None,
+                   blend: int | None = None, seed: int = 0, samples: int = 1, steps=None,
+                   cfg=None) -> list[list[Animation]]:
+    """The segments of `chain` (arguments there): per sample, one `frames`-long `Animation` per
+    prompt, segment i's first `overlap` frames equal to segment i-1's last ones."""
+    from unimate_jax.animate import Request
+
+    rig = _rig(animator, asset)
+    prompts = [prompts] if isinstance(prompts, str) else list(prompts)
+    if not prompts:
+        raise ApplicationError("no prompt given: a chain needs at least one prompt")
+    if samples < 1:
+        raise ApplicationError(f"samples must be >= 1, got {samples}")
+    t = animator.check_frames(frames)
+    k = default_overlap(t) if overlap is None else int(overlap)
+    if not 1 <= k < t:
+        raise ApplicationError(f"overlap must be in [1, {t - 1}] for {t}-frame segments, got {k}")
+    m = min(default_overlap(t), t - k) if blend is None else int(blend)
+    if not 0 <= m <= t - k:
+        raise ApplicationError(f"blend must be in [0, {t - k}] (the frames after the overlap), got {m}")
+    for p in prompts:  # every prompt is checked before the first segment is sampled
+        animator._check_prompt(p)
+    timings: dict[str, float] = {}
+    segs = animator.generate([Request(rig, prompts[0], seed, s, t) for s in range(samples)],
+                             steps=steps, cfg=cfg)
+    _add(timings, animator.timings)
+    out = [[s] for s in segs]
+    mask = np.zeros((t, rig.num_joints), bool)
+    mask[:k] = True
+    for i, prompt in enumerate(prompts[1:], 1):
+        reqs = []
+        for s, prev in enumerate(segs):
+            # The new segment's frame: the first overlap pose at the origin, facing +z.
+            transform = clip_frame(rig, prev, t - k)
+            known = np.zeros((t, rig.num_joints, 12))
+            known[:k] = known_features(animator, rig, prev, transform)[t - k:]
+            reqs.append(Request(rig, prompt, seed + i, s, t, known, mask, transform))
+        new = animator.generate(reqs, steps=steps, cfg=cfg)
+        segs = [blend_join(s, k, m, (prev.rotations[t - k - 1], prev.root_positions[t - k - 1]))
+                for s, prev in zip(new, segs)]
+        _add(timings, animator.timings)
+        for o, s in zip(out, segs):
+            o.append(s)
+    animator.timings = timings
+    return out
+
+
+def blend_join(segment: Animation, start: int, frames: int, before=None) -> Animation:
+    """Eases the generated frames after a held overlap onto the held motion (an inertialization
+    blend: position and velocity continuous at the join).
+
+    Frame `start` is the first generated one. The held motion is extrapolated two frames at its
+    last velocity (each local rotation by its last frame-to-frame rotation, the root position
+    linearly); the offsets o_0, o_1 from the generated frames `start`, `start + 1` to those
+    extrapolations (rotation vectors on the left of every local rotation, translations of the
+    root) continue linearly, o_i = o_0 + i (o_1 - o_0), and fade out with a raised cosine over
+    `frames` frames. So the first two generated frames continue the held motion exactly and the
+    model's own motion takes over smoothly. Frames before `start` (the held ones) and from
+    `start + frames` on are untouched; the blend commutes with the canonical similarity, so it
+    works in any frame. `before`: (J, 4) rotations and (3,) root position of the frame before
+    the segment's frame 0, needed when `start` is 1 (an overlap of one frame).
+    """
+    if frames <= 0 or not 1 <= start < segment.num_frames or (start < 2 and before is None):
+        return segment
+    q, p = segment.rotations, segment.root_positions
+    q2, p2 = (q[start - 2], p[start - 2]) if start >= 2 else before
+    n = min(frames, segment.num_frames - start)
+    delta = rot.quat_mul(rot.quat_conj(q2), q[start - 1])  # last frame-to-frame rotation
+    step = p[start - 1] - p2
+    ext = [rot.quat_mul(q[start - 1], delta)]
+    ext.append(rot.quat_mul(ext[0], delta))
+    log = lambda a, b: rot.quat_to_axis_angle(rot.quat_standardize(rot.quat_mul(a, rot.quat_conj(b))))
+    o0 = log(ext[0], q[start])
+    o1 = log(ext[1], q[start + 1]) if n > 1 else o0
+    s0 = p[start - 1] + step - p[start]
+    s1 = p[start - 1] + 2.0 * step - p[start + 1] if n > 1 else s0
+    i = np.arange(n)
+    w = 0.5 * (1.0 + np.cos(np.pi * i / frames))  # 1 at `start`, -> 0
+    rotvec = (o0[None] + i[:, None, None] * (o1 - o0)[None]) * w[:, None, None]  # (n, J, 3)
+    shift = (s0[None] + i[:, None] * (s1 - s0)[None]) * w[:, None]
+    q, p = q.copy(), p.copy()
+    q[start:start + n] = rot.quat_standardize(rot.quat_mul(rot.axis_angle_to_quat(rotvec),
+                                                           q[start:start + n]))
+    p[start:start + n] += shift
+    return segment.replace(rotations=q, root_positions=p)
+
+
+def _add(total: dict, part: dict) -> None:
+    for key, v in part.items():
+        total[key] = total.get(key, 0.0) + v
+
+
+def join_report(clip: Animation, joins, window: int = 0) -> dict:
+    """Continuity of a chained clip at its joins.
+
+    With world joint positions P_t (asset frame) and velocities V_t = P_{t+1} - P_t, the
+    frame-to-frame change at frame t is c_t = mean_j |V_t - V_{t-1}|. At a join whose first
+    generated frame is b, the jump is max(c_{b-1}, c_b) (the two changes that involve P_b).
+    Returns {"jumps": [...], "median": median_t c_t, "p90": 90th percentile of c_t,
+    "ratios": [jump / median, ...]} and, with `window` > 0, "window_max": the largest c_t over
+    [b - 1, b + window) (where a blend moves the change to). Lengths are in the asset's units;
+    ratios near or below 1 mean a join is as smooth as the clip itself.
+    """
+    pos = kinematics.world_positions(clip)
+    if clip.num_frames < 3:
+        raise ApplicationError("join_report needs a clip of at least 3 frames")
+    v = np.diff(pos, axis=0)  # V_t, t = 0 .. T-2
+    change = np.linalg.norm(np.diff(v, axis=0), axis=-1).mean(axis=-1)  # c_t at t = 1 .. T-2
+    c = lambda t: float(change[t - 1]) if 1 <= t <= len(change) else 0.0
+    jumps = [max(c(b - 1), c(b)) for b in joins]
+    median = float(np.median(change))
+    out = {"jumps": jumps, "median": median, "p90": float(np.percentile(change, 90)),
+           "ratios": [j / median if median > 0 else float("inf") for j in jumps]}
+    if window > 0:
+        out["window_max"] = [max(c(t) for t in range(b - 1, b + window)) for b in joins]
+    return out

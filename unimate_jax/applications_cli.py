@@ -1,0 +1,425 @@
+"""`unimate inbetween`, `unimate edit`, `unimate transfer`, and the keyframe / chain options of
+`unimate animate` (`--keyframes-from/--at/--clip`, `--chain/--overlap`).
+
+Every command checks its arguments, paths, source motions (same rig, frames inside the clip)
+and joint selections before the model is loaded, and writes nothing before the clips exist;
+bad input is one `error:` line and exit code 2 (`cli.main`), and outputs are written atomically,
+so an existing file is never damaged by a failed run. The library side is
+`unimate_jax.applications`.
+"""
+from __future__ import annotations
+
+import argparse
+import pathlib
+import sys
+import time
+
+from unimate_jax.animate_cli import (CommandError, _check_input, _check_output, _check_writable,
+                                     _common_args, _load_animator, _positive, output_paths)
+
+REST = "rest"
+
+
+# ----------------------------------------------------------------------------- shared pieces
+def _generation_args(p: argparse.ArgumentParser, frames_help: str | None = None) -> None:
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--samples", type=_positive(int), default=1, help="clips per prompt")
+    if frames_help:
+        p.add_argument("--frames", type=_positive(int), help=frames_help)
+    _common_args(p)
+
+
+def _check_preview(path, n: int, suffixes=(".gif", ".mp4")) -> list[pathlib.Path]:
+    if not path:
+        return []
+    preview = pathlib.Path(path)
+    if preview.suffix.lower() not in suffixes:
+        raise CommandError(f"--preview {preview}: expected a {' or '.join(suffixes)} file")
+    _check_writable(preview, "--preview")
+    return output_paths(preview, n)
+
+
+def _prompts(prompts) -> list[str]:
+    prompts = list(prompts or [])
+    if not prompts:
+        raise CommandError("no prompt given (--prompt 'walks forward')")
+    return prompts
+
+
+def _check_motion(path: str, flag: str) -> pathlib.Path:
+    try:
+        return _check_input(path)
+    except CommandError as e:
+        raise CommandError(f"{flag}: {e}") from None
+
+
+def load_source_motion(path, asset, clip, what: str):
+    """A motion file's clip matched to the asset's rig (joint names and parents), at 30 fps."""
+    from unimate_jax import applications as apps
+
+    motion = apps.load_motion(_check_motion(path, what), clip, what)
+    return apps.match_rig(asset.skeleton, motion, f"{what} {path}")
+
+
+def _load(args_asset):
+    from unimate_jax import io
+
+    src = _check_input(args_asset)
+    asset, source_file = io.load_source(src)
+    return src, asset, source_file
+
+
+def _describe_rig(rig, asset, src, animator) -> None:
+    skel, fp, mf = rig.skeleton, rig.facing, animator.model_file
+    pair = ("none (rest facing kept)" if fp.right is None else
+            f"{skel.names[fp.right]!r} / {skel.names[fp.left]!r} ({fp.source})")
+    print(f"asset: {src} ({skel.num_joints} joints, joint bucket {rig.bucket}, "
+          f"{len(asset.vertices)} vertices)")
+    print(f"facing pair: {pair}")
+    print(f"checkpoint: {mf.source} (step {mf.step}, {mf.param_count:,} params)")
+
+
+def _print_held(plan, clips) -> None:
+    held = int(plan.mask.sum())
+    errs = plan.errors(clips)
+    worst = {k: max(e[k] for e in errs) for k in errs[0]}
+    print(f"held: {held} of {plan.mask.size} (frame, joint) entries; max error over {len(clips)} "
+          f"clip(s): rotation {worst['rotation']:.2e} rad, root {worst['root']:.2e}, joint "
+          f"positions {worst['position']:.2e} ({worst['position_rel']:.1e} of the rig's size)")
+
+
+def _write(paths, clips, asset, source_file, previews, titles, timings, t0) -> None:
+    from unimate_jax import io
+
+    t1 = time.perf_counter()
+    for clip, path in zip(clips, paths):
+        io.save_like(path, clip, asset, source_file, name=clip.name or "unimate")
+    timings["write"] = time.perf_counter() - t1
+    if previews:
+        from unimate_jax.preview import render_preview
+
+        t1 = time.perf_counter()
+        for clip, path, title in zip(clips, previews, titles):
+            render_preview(path, clip, asset if len(asset.vertices) else None, title=title)
+        timings["preview"] = time.perf_counter() - t1
+    total = time.perf_counter() - t0
+    print("time: " + ", ".join(f"{k} {v:.2f} s" for k, v in timings.items()) + f"; total {total:.2f} s")
+    for path in list(paths) + list(previews):
+        print(f"wrote {path}")
+
+
+def _sampling_times(animator, timings: dict) -> None:
+    for key in ("text", "compile", "sample", "decode"):
+        timings[key] = animator.timings.get(key, 0.0)
+
+
+def _bvh_note(out: pathlib.Path, src: pathlib.Path) -> None:
+    if out.suffix.lower() == ".bvh" and src.suffix.lower() != ".bvh":
+        print(f"note: writing a BVH of the skeleton only (the mesh of {src.name} is not in it)",
+              file=sys.stderr)
+
+
+# ----------------------------------------------------------------------------- unimate animate
+def add_animate_args(p: argparse.ArgumentParser) -> None:
+    """The keyframe and chain options of `unimate animate`."""
+    g = p.add_argument_group("keyframes (poses held at chosen frames)")
+    g.add_argument("--keyframes-from", metavar="CLIP|rest",
+                   help="hold poses of this motion of the same rig (.bvh/.glb/.gltf/.fbx) or of "
+                        "the rig's rest pose ('rest') at the --at frames")
+    g.add_argument("--at", help="frames to hold, e.g. 0,30,59 or 0:10,59 (source frame i is held "
+                                "at frame i of the clip)")
+    g.add_argument("--clip", help="which animation of a multi-animation file (name or index; "
+                                  "default the last)")
+    g = p.add_argument_group("expansion (one long clip from several prompts)")
+    g.add_argument("--chain", action="store_true",
+                   help="chain the --prompt segments into one clip, each starting from the "
+                        "previous one's last frames")
+    g.add_argument("--overlap", type=_positive(int),
+                   help="frames held from the previous segment (default: a sixth of --frames)")
+    g.add_argument("--blend", type=int,
+                   help="generated frames after each join eased onto the held motion "
+                        "(default: a sixth of --frames; 0 keeps the model's frames)")
+
+
+def check_animate_args(args) -> None:
+    """Combinations of the options above that make no sense."""
+    if args.at is not None and not args.keyframes_from:
+        raise CommandError("--at needs --keyframes-from CLIP|rest")
+    if args.keyframes_from and args.at is None:
+        raise CommandError("--keyframes-from needs --at, e.g. --at 0,30,59")
+    if args.clip is not None and not args.keyframes_from:
+        raise CommandError("--clip selects an animation of --keyframes-from")
+    if (args.overlap is not None or args.blend is not None) and not args.chain:
+        raise CommandError("--overlap and --blend need --chain")
+    if args.chain and args.keyframes_from:
+        raise CommandError("--chain and --keyframes-from cannot be combined")
+
+
+def animate_outputs(args) -> int:
+    """How many clips `unimate animate` writes."""
+    return args.samples if args.chain else len(args.prompt) * args.samples
+
+
+def animate_titles(args) -> list[str]:
+    if args.chain:
+        return [" -> ".join(args.prompt)] * args.samples
+    return [pr for pr in args.prompt for _ in range(args.samples)]
+
+
+def prepare_keyframes(args, asset):
+    """Before the model loads: the frames and the source motion ('rest' or an `Animation`)."""
+    from unimate_jax import applications as apps
+
+    at = apps.parse_frames(args.at)
+    if args.keyframes_from == REST:
+        return at, REST
+    source = load_source_motion(args.keyframes_from, asset, args.clip, "--keyframes-from")
+    bad = [a for a in at if a >= source.num_frames]
+    if bad:
+        raise CommandError(f"--at {bad[0]} is outside {args.keyframes_from} "
+                           f"({source.num_frames} frames at 30 fps: 0..{source.num_frames - 1})")
+    return at, source
+
+
+def animate_clips(animator, rig, args, keyframes=None) -> list:
+    """The clips of `unimate animate` with --keyframes-from or --chain (None: neither)."""
+    from unimate_jax import applications as apps
+
+    if args.chain:
+        clips = apps.chain(animator, rig, args.prompt, frames=args.frames, overlap=args.overlap,
+                           blend=args.blend, seed=args.seed, samples=args.samples,
+                           steps=args.steps, cfg=args.cfg)
+        t = animator.check_frames(args.frames)
+        k = apps.default_overlap(t) if args.overlap is None else args.overlap
+        joins = apps.join_frames(len(args.prompt), t, k)
+        m = min(apps.default_overlap(t), t - k) if args.blend is None else args.blend
+        print(f"chain: {len(args.prompt)} segments of {t} frames, {k} held at each join "
+              f"(then {m} blended), {clips[0].num_frames} frames")
+        for s, clip in enumerate(clips):
+            if joins:
+                r = apps.join_report(clip, joins)
+                print(f"joins (sample {s}) at frames {joins}: velocity jump / median "
+                      "frame-to-frame change = " + ", ".join(f"{x:.2f}" for x in r["ratios"]))
+        return clips
+    at, source = keyframes
+    plan = apps.keyframe_plan(animator, rig, args.prompt, source, at, frames=args.frames,
+                              seed=args.seed, samples=args.samples)
+    clips = plan.run(animator, args.steps, args.cfg)
+    _print_held(plan, clips)
+    return clips
+
+
+# ----------------------------------------------------------------------------- unimate inbetween
+def inbetween_main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="unimate inbetween", description=(
+        "In-betweening: a clip that starts at one pose of a motion and ends at another (and "
+        "passes through any given between), generated under a prompt. Source frames a_0 < ... < "
+        "a_n are held at frames 0 .. a_n - a_0 of an (a_n - a_0 + 1)-frame clip, exactly where "
+        "they were in the asset's frame."))
+    p.add_argument("--asset", required=True, help="the rig: .glb, .gltf, .bvh or .fbx")
+    p.add_argument("--from", dest="source", required=True, metavar="CLIP|rest",
+                   help="the motion the poses come from (same rig), or 'rest' for the rest pose")
+    p.add_argument("--at", required=True, help="source frames: start,end (or more, e.g. 0,30,59)")
+    p.add_argument("--prompt", action="append", required=True,
+                   help="the transition in words (repeatable: one clip per prompt)")
+    p.add_argument("--out", required=True, help="output file (.glb or .bvh); several clips get _0.._N-1")
+    p.add_argument("--clip", help="which animation of a multi-animation file (name or index)")
+    p.add_argument("--preview", help="also render a preview .gif (or .mp4 with ffmpeg)")
+    _generation_args(p)
+    args = p.parse_args(argv)
+
+    from unimate_jax import applications as apps
+
+    prompts = _prompts(args.prompt)
+    out = _check_output(pathlib.Path(args.out))
+    n = len(prompts) * args.samples
+    paths, previews = output_paths(out, n), _check_preview(args.preview, n)
+    at = apps.parse_frames(args.at)
+    if len(at) < 2:
+        raise CommandError(f"--at {args.at}: in-betweening needs a start and an end frame")
+    timings = {}
+    t0 = time.perf_counter()
+    src, asset, source_file = _load(args.asset)
+    _bvh_note(out, src)
+    source = REST
+    if args.source != REST:
+        source = load_source_motion(args.source, asset, args.clip, "--from")
+        bad = [a for a in at if a >= source.num_frames]
+        if bad:
+            raise CommandError(f"--at {bad[0]} is outside {args.source} ({source.num_frames} "
+                               f"frames at 30 fps: 0..{source.num_frames - 1})")
+    timings["load"] = time.perf_counter() - t0
+    animator, timings["imports"], timings["checkpoint"] = _load_animator(args.checkpoint)
+    animator.check_frames(at[-1] - at[0] + 1)
+    t1 = time.perf_counter()
+    rig = animator.prepare(asset)
+    timings["rig"] = time.perf_counter() - t1
+    _describe_rig(rig, asset, src, animator)
+    plan = apps.inbetween_plan(animator, rig, prompts, source, at, seed=args.seed, samples=args.samples)
+    clips = plan.run(animator, args.steps, args.cfg)
+    _sampling_times(animator, timings)
+    print(f"in-between: source frames {list(at)} held at {[a - at[0] for a in at]} of "
+          f"{clips[0].num_frames} frames")
+    _print_held(plan, clips)
+    titles = [pr for pr in prompts for _ in range(args.samples)]
+    _write(paths, clips, asset, source_file, previews, titles, timings, t0)
+    return 0
+
+
+# ----------------------------------------------------------------------------- unimate edit
+def edit_main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="unimate edit", description=(
+        "Text-guided editing: the chosen joints of a motion are resampled under a new prompt; "
+        "every other joint keeps the source motion exactly. Joint groups come from the "
+        "standardised joint names: upper_body, lower_body, head, tail, wings, arms, left_arm, "
+        "right_arm, legs, left_leg, right_leg, fins; raw joint names work too (NAME+ adds the "
+        "joint's descendants)."))
+    p.add_argument("--asset", required=True, help="the rig: .glb, .gltf, .bvh or .fbx")
+    p.add_argument("--motion", required=True, help="the motion to edit (same rig)")
+    p.add_argument("--joints", required=True,
+                   help="what to resample: a group (upper_body) or comma-separated groups and "
+                        "raw joint names (head,mixamorig:LeftArm+)")
+    p.add_argument("--prompt", action="append", required=True,
+                   help="what the chosen joints should do (repeatable: one clip per prompt)")
+    p.add_argument("--out", required=True, help="output file (.glb or .bvh); several clips get _0.._N-1")
+    p.add_argument("--clip", help="which animation of a multi-animation file (name or index)")
+    p.add_argument("--start", type=int, default=0, help="first frame of the motion to edit (30 fps)")
+    p.add_argument("--preview", help="also render a preview .gif (or .mp4 with ffmpeg)")
+    _generation_args(p, "frames to edit from --start (default: to the end of the motion)")
+    args = p.parse_args(argv)
+
+    from unimate_jax import applications as apps
+    from unimate_jax import joint_groups
+
+    prompts = _prompts(args.prompt)
+    out = _check_output(pathlib.Path(args.out))
+    n = len(prompts) * args.samples
+    paths, previews = output_paths(out, n), _check_preview(args.preview, n)
+    timings = {}
+    t0 = time.perf_counter()
+    src, asset, source_file = _load(args.asset)
+    _bvh_note(out, src)
+    motion = load_source_motion(args.motion, asset, args.clip, "--motion")
+    if not 0 <= args.start < motion.num_frames:
+        raise CommandError(f"--start {args.start} is outside {args.motion} "
+                           f"({motion.num_frames} frames at 30 fps)")
+    frames = motion.num_frames - args.start if args.frames is None else args.frames
+    if args.start + frames > motion.num_frames:
+        raise CommandError(f"--start {args.start} --frames {frames} runs past the "
+                           f"{motion.num_frames} frames of {args.motion}")
+    chosen = joint_groups.resolve_joints(asset.skeleton, args.joints)
+    timings["load"] = time.perf_counter() - t0
+    animator, timings["imports"], timings["checkpoint"] = _load_animator(args.checkpoint)
+    animator.check_frames(frames)
+    t1 = time.perf_counter()
+    rig = animator.prepare(asset)
+    timings["rig"] = time.perf_counter() - t1
+    _describe_rig(rig, asset, src, animator)
+    names = [rig.skeleton.names[j] for j in chosen]
+    print(f"editing {len(chosen)} of {rig.num_joints} joints ({args.joints}): "
+          + ", ".join(names[:8]) + (", ..." if len(names) > 8 else "")
+          + f"; frames {args.start}..{args.start + frames - 1}")
+    plan = apps.edit_plan(animator, rig, motion, chosen, prompts, start=args.start, frames=frames,
+                          seed=args.seed, samples=args.samples)
+    clips = plan.run(animator, args.steps, args.cfg)
+    _sampling_times(animator, timings)
+    _print_held(plan, clips)
+    titles = [f"{pr} ({args.joints})" for pr in prompts for _ in range(args.samples)]
+    _write(paths, clips, asset, source_file, previews, titles, timings, t0)
+    return 0
+
+
+# ----------------------------------------------------------------------------- unimate transfer
+def transfer_main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="unimate transfer", description=(
+        "Text-mediated motion transfer: one prompt (or the caption of a source motion) animates "
+        "several rigs, batched into one sampler call per joint bucket; one file per rig plus a "
+        "side-by-side preview."))
+    what = p.add_mutually_exclusive_group(required=True)
+    what.add_argument("--prompt", help="the motion in words")
+    what.add_argument("--motion", help="a source motion whose caption (captions.json/.csv next "
+                                       "to it) is the prompt")
+    p.add_argument("--assets", nargs="+", required=True, help="the target rigs (.glb/.gltf/.bvh/.fbx)")
+    p.add_argument("--out", required=True, help="output folder (created); <asset stem>.glb|.bvh per rig")
+    p.add_argument("--preview", help="side-by-side preview (.gif, or a .png contact sheet); "
+                                     "default OUT/preview.gif")
+    p.add_argument("--no-preview", action="store_true", help="write no preview")
+    _generation_args(p, "clip length at 30 fps (default: the model's, 60)")
+    args = p.parse_args(argv)
+
+    from unimate_jax import applications as apps
+    from unimate_jax import io
+
+    srcs = [_check_input(a) for a in args.assets]
+    motion_path = _check_motion(args.motion, "--motion") if args.motion else None
+    prompt = args.prompt if args.prompt is not None else apps.caption_of(motion_path)
+    if not prompt.strip():
+        raise CommandError("empty prompt: describe the motion, e.g. --prompt 'walks forward'")
+    out = pathlib.Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise CommandError(f"--out {out} exists and is not a folder")
+    if args.preview and args.no_preview:
+        raise CommandError("--preview and --no-preview cannot be combined")
+    preview = None if args.no_preview else pathlib.Path(args.preview or out / "preview.gif")
+    if preview is not None and preview.suffix.lower() not in (".gif", ".png"):
+        raise CommandError(f"--preview {preview}: expected a .gif or .png file")
+    stems = [s.stem for s in srcs]
+    paths = []
+    for i, s in enumerate(srcs):
+        stem = s.stem if stems.count(s.stem) == 1 else f"{i:02d}_{s.stem}"
+        suffix = ".bvh" if s.suffix.lower() == ".bvh" else ".glb"
+        paths.append(output_paths(out / f"{stem}{suffix}", args.samples))
+    timings = {}
+    t0 = time.perf_counter()
+    loaded = [io.load_source(s) for s in srcs]
+    source_clip = None
+    if motion_path is not None and preview is not None:
+        source_clip = apps.load_motion(motion_path, None, "motion")
+    timings["load"] = time.perf_counter() - t0
+    animator, timings["imports"], timings["checkpoint"] = _load_animator(args.checkpoint)
+    frames = animator.check_frames(args.frames)
+    t1 = time.perf_counter()
+    rigs = [animator.prepare(asset) for asset, _ in loaded]
+    timings["rig"] = time.perf_counter() - t1
+    mf = animator.model_file
+    print(f"prompt: {prompt!r}" + (f" (caption of {motion_path})" if motion_path else ""))
+    print(f"checkpoint: {mf.source} (step {mf.step}, {mf.param_count:,} params)")
+    buckets = {}
+    for s, rig in zip(srcs, rigs):
+        buckets.setdefault(rig.bucket, []).append(f"{s.name} ({rig.num_joints} joints)")
+    for b, members in sorted(buckets.items()):
+        print(f"joint bucket {b}: {', '.join(members)} -> one sampler call")
+    per_rig = apps.transfer(animator, rigs, prompt, frames=frames, seed=args.seed,
+                            samples=args.samples, steps=args.steps, cfg=args.cfg)
+    _sampling_times(animator, timings)
+    out.mkdir(parents=True, exist_ok=True)
+    t1 = time.perf_counter()
+    for (asset, source_file), clips, files in zip(loaded, per_rig, paths):
+        for clip, path in zip(clips, files):
+            io.save_like(path, clip, asset, source_file, name="unimate")
+    timings["write"] = time.perf_counter() - t1
+    if preview is not None:
+        t1 = time.perf_counter()
+        clips = [c[0] for c in per_rig]
+        assets = [a for a, _ in loaded]
+        titles = [s.stem for s in srcs]
+        if source_clip is not None:  # the source over the same time span as the clips
+            from unimate_jax.motion import resample
+
+            src30 = resample(source_clip, 30.0)
+            src30 = src30.replace(rotations=src30.rotations[:frames],
+                                  root_positions=src30.root_positions[:frames],
+                                  local_translations=None if src30.local_translations is None
+                                  else src30.local_translations[:frames])
+            clips, assets = [src30] + clips, [None] + assets
+            titles = [f"source: {motion_path.stem}"] + titles
+        apps.side_by_side(preview, clips, assets, titles)
+        timings["preview"] = time.perf_counter() - t1
+    total = time.perf_counter() - t0
+    print("time: " + ", ".join(f"{k} {v:.2f} s" for k, v in timings.items()) + f"; total {total:.2f} s")
+    for files in paths:
+        for path in files:
+            print(f"wrote {path}")
+    if preview is not None:
+        print(f"wrote {preview}")
+    return 0
