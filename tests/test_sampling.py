@@ -178,3 +178,56 @@ def test_tiny_model_overfits_two_clips_and_samples_them_back():
                             np.ones((2, T), bool), cfg_scale=1.0, num_steps=16))
     err = np.array([[((out[i] - x1[k]) ** 2).mean() for k in range(2)] for i in range(2)])
     assert err[0, 0] < 0.05 * err[0, 1] and err[1, 1] < 0.05 * err[1, 0], err
+
+
+def _loop_body_ops(hlo: str) -> list[str]:
+    """Opcode of every instruction in the Euler scan's while body (and what it calls)."""
+    import re
+
+    comps, cur = {}, None
+    for line in hlo.splitlines():
+        m = re.match(r"^(?:ENTRY )?%?([\w.\-]+) .*\{$", line)
+        if m:
+            cur = m.group(1)
+            comps[cur] = []
+        elif cur:
+            comps[cur].append(line)
+
+    def walk(name, seen):
+        out = []
+        for line in comps.get(name, []):
+            m = re.search(r"= (\S+) ([a-z][\w\-]*)\(", line)
+            if m:
+                out.append((m.group(2), line))
+            for c in re.findall(r"(?:calls|to_apply|body|condition)=%?([\w.\-]+)", line):
+                if c not in seen:
+                    seen.add(c)
+                    out += walk(c, seen)
+        return out
+
+    # The scan is the while loop with the known trip count `num_steps` (the RNG has its own).
+    body = [m.group(2) for m in re.finditer(r'while\(.*?body=%?([\w.\-]+).*?"known_trip_count":\{"n":"(\d+)"', hlo)]
+    names = re.findall(r'while\(.*?body=%?([\w.\-]+).*?"known_trip_count":\{"n":"7"\}', hlo)
+    assert len(names) == 1, body
+    return walk(names[0], set())
+
+
+def test_scan_invariant_work_is_computed_once_per_call(setup):
+    """Everything that does not depend on x or tau (graph-bias tables, Spec-RoPE angles, text
+    and name projections, skeleton tokens, topological conditioner) runs outside the 7-step loop:
+    XLA hoists it out of the compiled scan (full optimisation, as Animator compiles it)."""
+    cfg, params, counting, _, cond = setup
+    skel = skeletons(cfg)
+    sample = make_sampler(counting.model, cfg)
+    hlo = sample.jitted.lower(params, jax.random.key(0), skel, cond["text_tokens"], cond["text_mask"],
+                              cond["frame_mask"], None, None, jnp.asarray(3.0), None,
+                              num_steps=7).compile().as_text()
+    body = _loop_body_ops(hlo)
+    opcodes = [op for op, _ in body]
+    assert "dot" in opcodes  # the per-step forward is in there
+    assert "gather" not in opcodes  # graph-bias table lookups
+    # cos/sin: only the flow-time embedding; the RoPE rotations of joints and frames are hoisted
+    assert opcodes.count("sine") == 1 and opcodes.count("cosine") == 1, opcodes
+    width = cfg.model.text_dim  # 384 (MiniLM): text tokens and joint-name embeddings
+    assert width not in (cfg.model.d_model, cfg.model.ffn_dim)
+    assert not [line for op, line in body if op == "dot" and f",{width}]" in line or f"[{width}," in line]
