@@ -20,6 +20,7 @@ COMMANDS = {
     "inbetween": ("unimate_jax.applications_cli:inbetween_main", "in-betweening: a clip from one pose of a motion to another, under a prompt"),
     "edit": ("unimate_jax.applications_cli:edit_main", "motion editing: resample chosen joints (upper_body, left_arm, names) under a new prompt"),
     "transfer": ("unimate_jax.applications_cli:transfer_main", "text-mediated transfer: one prompt (or a motion's caption) animates several rigs"),
+    "evaluate": ("unimate_jax.eval_cli:main", "evaluate a checkpoint on a held-out split (FID, diversity, foot sliding, text consistency)"),
     "export": ("unimate_jax.model_file", "write a training workdir's EMA params + stats + config as one model file"),
     "inspect": ("unimate_jax.cli", "print joints, frames, fps, standardised names and the facing pair of a BVH/GLB file"),
     "model-info": ("unimate_jax.model.info", "print the parameter count and forward FLOPs of a model config"),

@@ -1,4 +1,9 @@
-"""Evaluation: metrics of generated clips (numpy only; no JAX at import)."""
+"""Evaluation: metrics of generated clips (numpy only; no JAX at import).
+
+The text-consistency judge is `unimate_jax.eval.text_consistency` (not re-exported here, so that
+`python -m unimate_jax.eval.text_consistency` runs it cleanly); the protocol behind
+`unimate evaluate` is `unimate_jax.eval.protocol`.
+"""
 from unimate_jax.eval.control import ControlFigures, control_figures
 from unimate_jax.eval.diversity import DiversityError, diversity
 from unimate_jax.eval.fid import (FidError, FidReport, fid, frechet_distance, frechet_distance_from_stats,
@@ -8,6 +13,7 @@ from unimate_jax.eval.foot_contact import (FootContactError, FootContactMetrics,
                                            mean_foot_contact, rest_root_height, skating_ratio,
                                            sliding_distance)
 from unimate_jax.eval.kinetic import KineticError, kinetic_features
+from unimate_jax.eval.protocol import ProtocolError
 
 __all__ = [
     "ControlFigures", "control_figures",
@@ -18,4 +24,5 @@ __all__ = [
     "foot_contact_metrics", "ground_height", "mean_foot_contact", "rest_root_height", "skating_ratio",
     "sliding_distance",
     "KineticError", "kinetic_features",
+    "ProtocolError",
 ]

@@ -1,0 +1,148 @@
+"""`unimate evaluate` end to end on the tiny zoo split, the split configs, and bad input."""
+from __future__ import annotations
+
+import json
+import math
+import shutil
+from pathlib import Path
+
+import pytest
+
+from unimate_jax import cli
+from unimate_jax.eval import protocol
+
+from conftest import CHICKEN_BVH
+
+ROOT = Path(__file__).resolve().parents[1]
+METRICS = ("fid", "diversity", "skate", "slide", "text_top1", "text_top3", "r_precision_1",
+           "r_precision_3", "travel", "lift", "articulation", "penetration", "bone_error", "finite")
+
+
+def _run(capsys, *argv):
+    rc = cli.main(["evaluate", *map(str, argv)])
+    out = capsys.readouterr()
+    return rc, out.out, out.err
+
+
+@pytest.fixture(scope="module")
+def tiny_eval(tiny_model, tmp_path_factory):
+    """One evaluation of the tiny zoo split (2 rigs x 2 prompts x 2 samples, 2 steps)."""
+    import contextlib
+    import io
+
+    out = tmp_path_factory.mktemp("evaluate") / "zoo"
+    stdout = io.StringIO()  # capsys is function-scoped
+    with contextlib.redirect_stdout(stdout):
+        rc = cli.main(["evaluate", "--config", "zoo_heldout:tiny", "--checkpoint", str(tiny_model),
+                       "--out", str(out), "--samples", "2", "--steps", "2"])
+    return rc, stdout.getvalue(), out
+
+
+def test_evaluate_writes_the_table_json_and_markdown(tiny_eval):
+    rc, stdout, out = tiny_eval
+    assert rc == 0
+    report = json.loads((out / "report.json").read_text())
+    assert report["split"] == "zoo_heldout" and report["samples"] == 2 and report["clips"] == 8
+    assert set(report["groups"]) == {"spider", "biped"}
+    assert set(report["skeletons"]) == {"spider_blender_0", "biped_blender_0"}
+    for row in [report["overall"], *report["groups"].values(), *report["skeletons"].values()]:
+        for key in METRICS:
+            assert key in row
+            assert row[key] is None or math.isfinite(row[key])
+        for key in ("fid", "diversity", "text_top1", "r_precision_1", "travel", "articulation"):
+            assert row[key] is not None and math.isfinite(row[key])
+        assert row["finite"] == 1.0 and row["text_clips"] == row["clips"]
+    assert report["candidates"] == ["stand_still", "walk"]
+    assert len(report["per_prompt"]) == 4 and report["reference"]["clips"] == 2 * 2 * 3
+    assert len(list((out / "clips").glob("*.bvh"))) == 8  # written by `unimate sample`
+    md = (out / "report.md").read_text()
+    assert "| group |" in md and "| spider |" in md and "| overall |" in md and "## Per skeleton" in md
+    assert "overall" in stdout and "FID" in stdout and "Top-1" in stdout
+
+
+def test_evaluate_resumes_and_refuses_a_different_setup(tiny_eval, tiny_model, capsys):
+    _, _, out = tiny_eval
+    before = json.loads((out / "report.json").read_text())
+    rc, stdout, _ = _run(capsys, "--config", "zoo_heldout:tiny", "--checkpoint", tiny_model, "--out", out,
+                         "--samples", 2, "--steps", 2, "--json", out / "again.json")
+    assert rc == 0 and "8 already done, 0 to sample" in stdout
+    again = json.loads((out / "again.json").read_text())
+    assert again["overall"] == before["overall"] and again["skeletons"] == before["skeletons"]
+    rc, _, err = _run(capsys, "--config", "zoo_heldout:tiny", "--checkpoint", tiny_model, "--out", out,
+                      "--samples", 3, "--steps", 2)
+    assert rc == 2 and err.startswith("error: ") and "another evaluation" in err and err.count("\n") == 1
+
+
+@pytest.mark.parametrize("case", ["checkpoint", "split", "truebones", "truebones_partial", "variant"])
+def test_bad_input_is_one_error_line(case, tmp_path, capsys, monkeypatch, tiny_model):
+    monkeypatch.delenv("UNIMATE_TRUEBONES_DIR", raising=False)
+    args = {"checkpoint": ["--config", "zoo_heldout", "--checkpoint", tmp_path / "missing.npz"],
+            "split": ["--config", "no_such_split", "--checkpoint", tiny_model],
+            "truebones": ["--config", "truebones", "--checkpoint", tiny_model],
+            "truebones_partial": ["--config", "truebones", "--checkpoint", tiny_model, "--data-dir", tmp_path],
+            "variant": ["--config", "zoo_heldout:huge", "--checkpoint", tiny_model]}[case]
+    (tmp_path / "Crab").mkdir()
+    shutil.copy(CHICKEN_BVH, tmp_path / "Crab" / "Crab_Walk.bvh")
+    rc, _, err = _run(capsys, *args, "--out", tmp_path / "out")
+    assert rc == 2 and err.startswith("error: ") and err.count("\n") == 1, err
+    expected = {"checkpoint": "checkpoint not found", "split": "unknown split 'no_such_split'",
+                "truebones": "--data-dir", "truebones_partial": "Jaws", "variant": "huge"}[case]
+    assert expected in err
+    if case == "truebones_partial":
+        assert "Crab," not in err  # present characters are not listed as missing
+    assert not (tmp_path / "out").exists()  # nothing written before the input is checked
+
+
+def test_truebones_split_from_a_data_folder(tmp_path, monkeypatch):
+    monkeypatch.delenv("UNIMATE_TRUEBONES_DIR", raising=False)
+    for name in ("Crab", "Jaws", "KingCobra", "Parrot2", "Leapord", "Raindeer"):
+        (tmp_path / name.lower()).mkdir()  # folder names in any case
+        shutil.copy(CHICKEN_BVH, tmp_path / name.lower() / f"{name}_Walk.bvh")
+        shutil.copy(CHICKEN_BVH, tmp_path / name.lower() / f"{name}_TPOSE.bvh")
+    shutil.copy(CHICKEN_BVH, tmp_path / "Raptor_Walk.bvh")  # or flat <Character>_<clip>.bvh files
+    config = protocol.check_split("truebones", tmp_path)
+    split = protocol.build_split(config, tmp_path / "out")
+    assert split.seed == 10 and split.num_prompts == 58 and len(split.rigs) == 7
+    crab = next(r for r in split.rigs if r.name == "Crab")
+    assert crab.group == "insectoid" and crab.asset.endswith("Crab_TPOSE.bvh")
+    assert [Path(p).name for p in crab.references] == ["Crab_Walk.bvh"]
+    assert {r.group for r in split.rigs} == {"bipedal", "quadrupedal", "avian", "marine", "insectoid", "serpentine"}
+    pairs = protocol.sample_pairs(split, 5)
+    assert len(pairs) == 290 and {p.row["seed"] for p in pairs} == {10, 11, 12, 13, 14}
+    assert not (tmp_path / "out").exists()  # the Truebones split reads the user's files in place
+
+
+def test_zoo_split_holds_out_what_the_default_config_holds_out():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("default_cfg", ROOT / "configs/default.py")
+    default = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(default)
+    config = protocol.load_split_config("zoo_heldout")
+    assert tuple(config.held_out_families) == default.HELD_OUT_FAMILIES
+    assert tuple(config.held_out_styles) == default.HELD_OUT_STYLES
+    assert config.seed not in (0, 1000, 7001, 7002)  # training zoo, eval.held_out, the judge
+    from unimate_jax.data import zoo
+
+    assert set(config.seen_families) | set(config.held_out_families) == set(zoo.FAMILIES)
+
+
+def test_truebones_split_end_to_end_on_stand_in_clips(tiny_model, tmp_path, capsys, monkeypatch):
+    """The real chicken clips stand in for the seven characters (the Truebones Zoo is not here)."""
+    monkeypatch.delenv("UNIMATE_TRUEBONES_DIR", raising=False)
+    data = tmp_path / "Truebones"
+    for name in ("Crab", "Jaws", "KingCobra", "Parrot2", "Leapord", "Raindeer", "Raptor"):
+        (data / name).mkdir(parents=True)
+        for clip in sorted(CHICKEN_BVH.parent.glob("*.bvh")):
+            shutil.copy(clip, data / name / clip.name.replace("Chicken", name))
+    rc, stdout, err = _run(capsys, "--config", "truebones", "--data-dir", data, "--checkpoint", tiny_model,
+                           "--out", tmp_path / "out", "--samples", 1, "--steps", 1)
+    assert rc == 0, err
+    report = json.loads((tmp_path / "out" / "report.json").read_text())
+    assert report["seed"] == 10 and report["clips"] == 58 and len(report["skeletons"]) == 7
+    assert set(report["groups"]) == {"bipedal", "quadrupedal", "avian", "marine", "insectoid", "serpentine"}
+    overall = report["overall"]
+    assert overall["diversity"] is None  # one sample per prompt
+    assert overall["text_clips"] == 43 and overall["text_unmapped"] == 15
+    assert overall["fid"] is not None and report["skeletons"]["Crab"]["references"] == 3  # T-pose excluded
+    assert "bipedal" in stdout and "serpentine" in (tmp_path / "out" / "report.md").read_text()

@@ -1,0 +1,94 @@
+"""`unimate evaluate`: generate a held-out split through `unimate sample` and report its metrics.
+
+Arguments and paths are checked before anything heavy is imported, so bad input (a missing
+checkpoint, an unknown split, a Truebones split without its data) fails fast with one `error:`
+line and exit code 2. JAX is imported only by the sampling step, and not at all when every clip
+of the output folder exists already.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+
+from unimate_jax.errors import UnimateError
+
+
+class EvaluateError(UnimateError):
+    """Bad arguments or paths of `unimate evaluate`."""
+
+
+def _positive(kind):
+    def parse(text):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+        if value <= 0:
+            raise argparse.ArgumentTypeError(f"must be > 0, got {text!r}")
+        return value
+    return parse
+
+
+def _writable_file(path: pathlib.Path, flag: str) -> pathlib.Path:
+    if path.is_dir():
+        raise EvaluateError(f"{flag} {path} is a folder; give a file name")
+    parent = path.parent if str(path.parent) else pathlib.Path(".")
+    if parent.exists() and not parent.is_dir():
+        raise EvaluateError(f"{flag} {path}: {parent} is not a folder")
+    return path
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="unimate evaluate", description=(
+        "Evaluate a checkpoint on a held-out split: generate every (rig, prompt) with `unimate "
+        "sample` (resumable: existing clips are kept), then report FID, diversity, Skate/Slide, "
+        "text consistency and the control figures per group and overall (stdout table, JSON, "
+        "Markdown). Splits: configs/eval/ (zoo_heldout, truebones) or a config file."))
+    p.add_argument("--config", required=True,
+                   help="the split: zoo_heldout | truebones (configs/eval/) or a config file, [:variant]")
+    p.add_argument("--checkpoint", required=True,
+                   help="a model file (.npz of `unimate export`), a training workdir, or 'default' "
+                        "for the bundled model")
+    p.add_argument("--out", help="evaluation folder: rigs, pairs.jsonl, clips/ (default: evaluation/<split>)")
+    p.add_argument("--samples", type=_positive(int), help="clips per prompt (default: the split's, 5)")
+    p.add_argument("--steps", type=_positive(int), help="Euler steps (default: the model's)")
+    p.add_argument("--cfg", type=float, help="classifier-free guidance scale (default: the model's)")
+    p.add_argument("--batch-size", "--batch_size", type=_positive(int), default=16,
+                   help="clips per sampler call (default 16)")
+    p.add_argument("--data-dir", help="your Truebones Zoo folder (<Character>/*.bvh), for the truebones split")
+    p.add_argument("--text-model", help="the text-consistency judge (.npz; default: the bundled one)")
+    p.add_argument("--json", help="report JSON (default: OUT/report.json)")
+    p.add_argument("--markdown", help="report Markdown (default: OUT/report.md)")
+    args = p.parse_args(argv)
+
+    checkpoint = None if args.checkpoint == "default" else pathlib.Path(args.checkpoint)
+    if checkpoint is not None and not checkpoint.exists():
+        raise EvaluateError(f"checkpoint not found: {checkpoint}")
+    if args.text_model and not pathlib.Path(args.text_model).is_file():
+        raise EvaluateError(f"--text-model not found: {args.text_model}")
+    if args.data_dir and not pathlib.Path(args.data_dir).is_dir():
+        raise EvaluateError(f"--data-dir {args.data_dir}: folder not found")
+
+    from unimate_jax.eval import protocol
+
+    out = pathlib.Path(args.out) if args.out else protocol.default_out(args.config)
+    if out.exists() and not out.is_dir():
+        raise EvaluateError(f"--out {out} exists and is not a folder")
+    json_path = _writable_file(pathlib.Path(args.json) if args.json else out / "report.json", "--json")
+    md_path = _writable_file(pathlib.Path(args.markdown) if args.markdown else out / "report.md", "--markdown")
+    # The split is checked (config, Truebones data) before the output folder is created.
+    protocol.check_split(args.config, args.data_dir)
+
+    report = protocol.evaluate(args.config, checkpoint=checkpoint, out=out, samples=args.samples,
+                               steps=args.steps, cfg=args.cfg, batch_size=args.batch_size,
+                               data_dir=args.data_dir, text_model=args.text_model)
+    from unimate_jax.fileio import atomic_write_text
+
+    print(protocol.format_table(report))
+    for path, text in ((json_path, json.dumps(report, indent=1, allow_nan=False) + "\n"),
+                       (md_path, protocol.format_markdown(report))):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(path, text)
+        print(f"wrote {path}")
+    return 0
