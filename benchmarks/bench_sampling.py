@@ -7,6 +7,10 @@ Prints, for one config and one rig size (real joints padded to the config's join
   - a CFG clip's time at batch 1 and 16 (the CFG forward runs at 2B): the jitted Euler scan is
     timed at `--scan-steps` steps and extrapolated linearly to `--steps` (said in the output);
   - per-clip throughput at batch 16 relative to batch 1;
+  - the cost of CFG: one forward at 2B (what the sampler runs) vs two forwards at B (the way the
+    PyTorch originals call the model), from the same forward timings;
+  - where one block's time goes at the clip's CFG shape (`--breakdown`): the dense projections
+    and the SwiGLU, the joint and temporal attention cores, and the rest (norms, RoPE, layout);
   - the compile count of the sampler over rigs of 8 to 128 joints (one-step scans; the count
     depends only on the config's joint buckets).
 
@@ -71,6 +75,37 @@ def clip(model, params, config, batch, frames, joints, bucket, scan_steps, steps
                 flops_per_s=fwd2 * scan_steps / s)
 
 
+def breakdown(config, batch: int, frames: int, bucket: int, repeats: int) -> dict:
+    """Seconds per part of ONE TADiT block at (batch, frames + 1, bucket) tokens, each part jitted
+    on its own (so XLA cannot fuse across parts: the sum is an upper bound on the block)."""
+    from unimate_jax.model.attention import attention
+    from unimate_jax.model.rope import rotate
+
+    mc = config.model
+    b, f, j, d, h, ffn = batch, frames + 1, bucket, mc.d_model, mc.num_heads, mc.ffn_dim
+    hd = d // h
+    r = lambda *shape: jax.random.normal(jax.random.key(len(shape)), shape, jnp.float32)
+    z, w, w1, w2 = r(b, f, j, d), r(d, d) * 0.1, r(d, ffn) * 0.1, r(ffn, d) * 0.1
+    qj, qt = r(b, f, h, j, hd), r(b, j, h, f, hd)
+    bias, ang = r(b, 1, h, j, j), r(b, 1, j, hd // 2)
+    jmask, tmask = jnp.ones((b, 1, 1, 1, j), bool), jnp.ones((b, 1, 1, 1, f), bool)
+    rms = lambda x: x * jax.lax.rsqrt(jnp.mean(x * x, -1, keepdims=True) + 1e-6)
+    parts = {  # name: (fn, arg, calls per block)
+        "q/k/v/out projections": (lambda x: x @ w, z, 8),
+        "SwiGLU": (lambda x: (jax.nn.silu(x @ w1) * (x @ w1 * 2)) @ w2, z, 1),
+        "joint attention core": (lambda q: attention(q, q, q, bias=bias, mask=jmask), qj, 1),
+        "temporal attention core": (lambda q: attention(q, q, q, mask=tmask), qt, 1),
+        "RMSNorm + AdaLN modulation": (lambda x: rms(x) * 1.1 + 0.2, z, 3),
+        "QK-norm + RoPE": (lambda q: rotate(rms(q) * 1.1, ang), qj, 4),
+        "temporal layout swaps": (lambda x: jnp.swapaxes(x, 1, 2) * 2.0, z, 2),
+    }
+    out = {}
+    for name, (fn, arg, n) in parts.items():
+        c = jax.jit(fn).lower(arg).compile()
+        out[name] = n * median_time(lambda: c(arg), repeats)
+    return out
+
+
 def compile_count(spec: str, frames: int) -> dict:
     """Sampler compiles over rigs of 8..128 joints (one per joint bucket) and their total time."""
     from unimate_jax.config_loading import load_config
@@ -105,6 +140,8 @@ def main(argv=None):
     p.add_argument("--steps", type=int, default=50, help="Euler steps of the clip")
     p.add_argument("--scan-steps", type=int, default=10, help="steps actually run (then extrapolated)")
     p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--breakdown", action=argparse.BooleanOptionalAction, default=True,
+                   help="time the parts of one block at the batch-1 clip's CFG shape")
     p.add_argument("--compile-config", default=None, help="default: --config; '' skips the count")
     p.add_argument("--json", help="also write the results here")
     args = p.parse_args(argv)
@@ -138,10 +175,25 @@ def main(argv=None):
               f"({1 / r['clip_s']:.3f} clips/s; {args.scan_steps} steps run in {r['scan_s']:.2f} s, "
               f"extrapolated)  {r['flops_per_s'] / 1e9:6.1f} GFLOP/s = {r['flops_per_s'] / best:5.1%} "
               "of matmul", flush=True)
+    for b in (int(x) for x in args.clip_batches.split(",")):
+        one, two = fwd_by_batch.get(b), fwd_by_batch[2 * b]
+        if one is not None:
+            res.setdefault("cfg_cost", []).append(dict(batch=b, one_2b_s=two["seconds"], two_b_s=2 * one["seconds"]))
+            print(f"  CFG at batch {b}: one forward at {2 * b} {two['seconds'] * 1e3:.1f} ms vs two at {b} "
+                  f"{2 * one['seconds'] * 1e3:.1f} ms ({2 * one['seconds'] / two['seconds']:.2f}x)")
     if len(res["clip"]) > 1:
         gain = res["clip"][0]["clip_s"] / res["clip"][-1]["clip_s"]
         res["batch_gain"] = gain
         print(f"  per-clip throughput, batch {res['clip'][-1]['batch']} vs {res['clip'][0]['batch']}: {gain:.2f}x")
+    if args.breakdown:
+        b = 2 * int(args.clip_batches.split(",")[0])
+        parts = breakdown(config, b, args.frames, bucket, args.repeats)
+        res["breakdown"] = parts
+        total = sum(parts.values())
+        print(f"\none block at B={b} (CFG of batch {b // 2}), T+1={args.frames + 1}, J={bucket}, parts jitted "
+              f"separately (sum {total * 1e3:.1f} ms; x{config.model.num_blocks} blocks):")
+        for name, sec in parts.items():
+            print(f"  {name:<28} {sec * 1e3:8.2f} ms  {sec / total:6.1%}")
     spec = args.config if args.compile_config is None else args.compile_config
     if spec:
         c = compile_count(spec, args.frames)

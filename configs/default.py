@@ -29,7 +29,7 @@ def get_config(arg: str = ""):
     config = config_lib.base_config(**model_overrides())
     train_lib.add_sections(
         config,
-        train=dict(steps=2400, batch_size=8, learning_rate=7e-4, log_every=10, checkpoint_every=100,
+        train=dict(steps=2000, batch_size=8, learning_rate=7e-4, log_every=10, checkpoint_every=100,
                    warmup_fraction=0.03),
         data=dict(text_encoder="minilm", num_frames=60, prefetch=1,
                   zoo_families=tuple(f for f in zoo.FAMILIES if f not in HELD_OUT_FAMILIES),
