@@ -14,6 +14,14 @@ path and reproduced exactly by the decoder; the applications (keyframes, in-betw
 editing, expansion) in `unimate_jax.applications` build them. A chunk without any runs the
 plain sampler; a chunk with some passes all-False masks for the others (one compile each).
 
+Foot locking (`Animator(foot_lock=True)`, `--foot-lock`): each decoded clip goes through
+`post.lock_and_measure` in the canonical frame (y up, after the ground clamp, before
+`to_source`) with the rig's standardised names; held entries are skipped (`hold` =
+`known_mask`: a foot is not locked where its IK chain holds a known value, and ramps back in
+around it), so held values stay bit-exact. `Animator.last_foot_lock` keeps one
+`post.FootLockReport` per clip of the last call (contact joints, segments, Skate / Slide before
+and after, time).
+
     from unimate_jax.animate import Animator
     animator = Animator.load()                                # the bundled default model
     clips = animator.animate("rig.glb", ["a dog walks forward"], samples=2)
@@ -147,11 +155,15 @@ class Animator:
       root_trajectory: "position" | "velocity" | "hybrid" (`motion.root_trajectory`).
       ground_clamp: raise the root where a joint would go below the rest floor
         (`post.clamp_to_ground`; on by default).
-      timings: seconds per stage of the last call (rig, text, compile, sample, decode).
+      foot_lock: lock planted feet of every decoded clip (`post.foot_lock`; off by default).
+      last_foot_lock: one `post.FootLockReport` per clip of the last `generate` (request
+        order; a chain's report per sample pools its segments); empty with foot_lock off.
+      timings: seconds per stage of the last call (rig, text, compile, sample, decode, and
+        foot_lock when on; decode excludes it).
     """
 
     def __init__(self, model_file, *, compilation_cache: bool = True, root_trajectory=None,
-                 ground_clamp: bool = True):
+                 ground_clamp: bool = True, foot_lock: bool = False):
         import jax
 
         from unimate_jax.model.tadit import TADiT
@@ -173,6 +185,8 @@ class Animator:
         # How decoding builds the root path (`motion.root_trajectory`); see docs/animate.md.
         self.root_trajectory = root_trajectory or self.config.sampling.get("root_trajectory", "position")
         self.ground_clamp = bool(ground_clamp)  # `post.clamp_to_ground` in the canonical frame
+        self.foot_lock = bool(foot_lock)  # `post.foot_lock` in the canonical frame, after the clamp
+        self.last_foot_lock: list = []
 
     @classmethod
     def load(cls, checkpoint=None, **kw) -> "Animator":
@@ -264,6 +278,8 @@ class Animator:
         if not np.isfinite(cfg):
             raise AnimateError(f"cfg must be a finite number, got {cfg}")
         timings = dict(text=0.0, compile=0.0, sample=0.0, decode=0.0)
+        if self.foot_lock:
+            timings["foot_lock"] = 0.0
         t0 = time.perf_counter()
         prompts = {r.prompt: self._check_prompt(r.prompt) for r in requests}
         tokens, tmask = self.text.encode_tokens(list(dict.fromkeys(prompts.values())))
@@ -278,6 +294,7 @@ class Animator:
             _check_known(r, i, t)
             groups.setdefault((r.rig.bucket, t), []).append(i)
         out: list = [None] * len(requests)
+        locks: list = [None] * len(requests)
         for (bucket, t), members in groups.items():
             size = batch_size or len(members)
             for start in range(0, len(members), size):
@@ -295,9 +312,13 @@ class Animator:
                 x = self._run(args, steps, cfg, timings)
                 t1 = time.perf_counter()
                 for n, i in enumerate(chunk):
-                    out[i] = self._decode(x[n], requests[i])
+                    out[i], locks[i] = self._decode_clip(x[n], requests[i])
+                    if locks[i] is not None:
+                        timings["foot_lock"] += locks[i].seconds
+                        timings["decode"] -= locks[i].seconds
                 timings["decode"] += time.perf_counter() - t1
         self.timings = timings
+        self.last_foot_lock = locks if self.foot_lock else []
         return out
 
     def _run(self, args, steps: int, cfg: float, timings: dict) -> np.ndarray:
@@ -319,6 +340,11 @@ class Animator:
         return x
 
     def _decode(self, x: np.ndarray, request: Request):
+        """The source-frame clip of one sampler output (foot locked when `foot_lock` is on)."""
+        return self._decode_clip(x, request)[0]
+
+    def _decode_clip(self, x: np.ndarray, request: Request):
+        """(source-frame clip, `post.FootLockReport` or None with foot locking off)."""
         from unimate_jax import motion
 
         rig = request.rig
@@ -344,10 +370,16 @@ class Animator:
                 root[:, 1] += np.where(held_root, 0.0, lift)
                 clamped = anim.replace(root_positions=root)
             anim = clamped
+        report = None
+        if self.foot_lock:  # canonical frame, y up; held entries are skipped (bit-exact)
+            from unimate_jax.post import lock_and_measure
+
+            hold = None if request.known is None else np.asarray(request.known_mask, bool)
+            anim, report = lock_and_measure(anim, rig.standard_names, up=1, hold=hold)
         if request.frame is not None:
             return motion.Canonical(anim, request.frame, rig.facing, 30.0).to_source(
-                anim, skeleton=rig.skeleton)
-        return rig.canonical.to_source(anim, skeleton=rig.skeleton)
+                anim, skeleton=rig.skeleton), report
+        return rig.canonical.to_source(anim, skeleton=rig.skeleton), report
 
     def animate(self, asset, prompts, *, frames=None, seed: int = 0, steps=None, cfg=None,
                 samples: int = 1) -> list:

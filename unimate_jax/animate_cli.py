@@ -1,7 +1,9 @@
 """`unimate animate` (one rig, a prompt -> files) and `unimate sample` (a JSONL of pairs -> files).
 
 Both go through `unimate_jax.animate.Animator`; JAX is imported only after the arguments and
-the paths have been checked, so bad input fails fast with one `error:` line.
+the paths have been checked, so bad input fails fast with one `error:` line. `--foot-lock` (on
+every generating command, `_common_args`) turns on `Animator(foot_lock=True)` and prints one
+line per clip (`print_foot_lock`).
 """
 from __future__ import annotations
 
@@ -76,17 +78,51 @@ def _common_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cfg", type=float, help="classifier-free guidance scale (default: the model's, 3)")
     p.add_argument("--checkpoint", help="a training workdir (its EMA params) or a model file "
                                         "(.npz from `unimate export`); default: the bundled model")
+    p.add_argument("--foot-lock", "--foot_lock", action="store_true",
+                   help="pin planted feet (contact joints from the joint names, DLS IK over up to "
+                        "three parents; held keyframes and joints are left exact) and print skate "
+                        "before -> after per clip")
 
 
-def _load_animator(checkpoint):
+def _load_animator(checkpoint, foot_lock: bool = False):
     t0 = time.perf_counter()
     import jax  # noqa: F401  (timed here: the largest import)
 
     from unimate_jax.animate import Animator
 
     t1 = time.perf_counter()
-    animator = Animator.load(checkpoint)
+    animator = Animator.load(checkpoint, foot_lock=foot_lock)
     return animator, t1 - t0, time.perf_counter() - t1
+
+
+def sampling_times(animator, timings: dict) -> None:
+    """The Animator's stage times of its last call into a command's `time:` line."""
+    for key in ("text", "compile", "sample", "decode"):
+        timings[key] = animator.timings.get(key, 0.0)
+    if "foot_lock" in animator.timings:
+        timings["foot lock"] = animator.timings["foot_lock"]
+
+
+def print_foot_lock(reports, labels, rigs=None, noted: set | None = None, write=print) -> None:
+    """One line per clip, `foot lock LABEL: <FootLockReport.summary>`; a rig where foot locking
+    cannot apply (no contact joints, a flat rest pose) gets one `note:` line on stderr instead.
+
+    reports: `Animator.last_foot_lock` (empty: foot locking off, nothing printed); labels: one per
+    clip (the output file names); rigs: the rig name of each clip (default: all of one rig);
+    noted: rigs already noted (updated), so a note is printed once per rig across calls."""
+    if not reports:
+        return
+    rigs = list(rigs) if rigs is not None else [None] * len(reports)
+    noted = set() if noted is None else noted
+    for report, label, rig in zip(reports, labels, rigs):
+        if report.before is None:
+            if rig not in noted:
+                noted.add(rig)
+                where = f" {rig}" if rig else ""
+                print(f"note: --foot-lock{where}: nothing to lock, {report.reason}; clips left as "
+                      "generated", file=sys.stderr)
+            continue
+        write(f"foot lock {label}: {report.summary()}")
 
 
 def animate_main(argv=None) -> int:
@@ -132,7 +168,7 @@ def animate_main(argv=None) -> int:
     asset, source_file = io.load_source(src)
     keyframes = applications_cli.prepare_keyframes(args, asset) if args.keyframes_from else None
     timings["load asset"] = time.perf_counter() - t0
-    animator, timings["imports"], timings["checkpoint"] = _load_animator(args.checkpoint)
+    animator, timings["imports"], timings["checkpoint"] = _load_animator(args.checkpoint, args.foot_lock)
     mf = animator.model_file
     t1 = time.perf_counter()
     rig = animator.prepare(asset)  # names, facing pair, canonical rig, descriptors, name embeddings
@@ -150,8 +186,8 @@ def animate_main(argv=None) -> int:
     else:
         clips = animator.animate(rig, args.prompt, frames=args.frames, seed=args.seed,
                                  steps=args.steps, cfg=args.cfg, samples=args.samples)
-    for key in ("text", "compile", "sample", "decode"):
-        timings[key] = animator.timings.get(key, 0.0)
+    sampling_times(animator, timings)
+    print_foot_lock(animator.last_foot_lock, [p.name for p in paths])
     t1 = time.perf_counter()
     for clip, path in zip(clips, paths):
         io.save_like(path, clip, asset, source_file, name=clip.name or "unimate")
@@ -234,7 +270,7 @@ def sample_main(argv=None) -> int:
     from unimate_jax import io
     from unimate_jax.animate import Request
 
-    animator, _, _ = _load_animator(args.checkpoint)
+    animator, _, _ = _load_animator(args.checkpoint, args.foot_lock)
     for pr in todo:  # every frame count is checked before the first clip is sampled
         animator.check_frames(pr["frames"])
     assets, rigs = {}, {}
@@ -246,12 +282,15 @@ def sample_main(argv=None) -> int:
     todo.sort(key=lambda pr: (rigs[pr["asset"]].bucket, pr["frames"] or 0, pr["line"]))
     bar = tqdm(total=len(todo), unit="clip", desc="sample")
     t0 = time.perf_counter()
-    done = 0
+    done, noted, locked = 0, set(), []
     for start in range(0, len(todo), args.batch_size * 4):  # write every few batches
         part = todo[start:start + args.batch_size * 4]
         reqs = [Request(rigs[pr["asset"]], pr["prompt"], pr["seed"], 0,
                         animator.check_frames(pr["frames"])) for pr in part]
         clips = animator.generate(reqs, steps=args.steps, cfg=args.cfg, batch_size=args.batch_size)
+        print_foot_lock(animator.last_foot_lock, [pr["out"].name for pr in part],
+                        [pathlib.Path(pr["asset"]).name for pr in part], noted, write=tqdm.write)
+        locked += [r for r in animator.last_foot_lock if r.before is not None]
         for pr, clip in zip(part, clips):
             asset, source_file = assets[pr["asset"]]
             io.save_like(pr["out"], clip, asset, source_file, name="unimate")
@@ -261,4 +300,12 @@ def sample_main(argv=None) -> int:
     dt = time.perf_counter() - t0
     print(f"sampled {done} clips in {dt:.1f} s: {done / dt:.2f} clips/s "
           f"(batch {args.batch_size}); outputs in {out}")
+    if locked:
+        from unimate_jax.eval.foot_contact import mean_foot_contact
+
+        before = mean_foot_contact([r.before for r in locked])
+        after = mean_foot_contact([r.after for r in locked])
+        print(f"foot lock: {len(locked)} clips with contact joints, {sum(r.segments for r in locked)} "
+              f"segments, mean skate {before.skate:.3f} -> {after.skate:.3f}, slide {before.slide:.4f} "
+              f"-> {after.slide:.4f} L, {sum(r.seconds for r in locked):.2f} s")
     return 0

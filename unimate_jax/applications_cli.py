@@ -5,7 +5,8 @@ Every command checks its arguments, paths, source motions (same rig, frames insi
 and joint selections before the model is loaded, and writes nothing before the clips exist;
 bad input is one `error:` line and exit code 2 (`cli.main`), and outputs are written atomically,
 so an existing file is never damaged by a failed run. The library side is
-`unimate_jax.applications`.
+`unimate_jax.applications`. `--foot-lock` works on every command here as on `unimate animate`:
+held poses and joints are skipped by the foot locking, so they stay exact.
 """
 from __future__ import annotations
 
@@ -15,7 +16,8 @@ import sys
 import time
 
 from unimate_jax.animate_cli import (CommandError, _check_input, _check_output, _check_writable,
-                                     _common_args, _load_animator, _positive, output_paths)
+                                     _common_args, _load_animator, _positive, output_paths,
+                                     print_foot_lock, sampling_times)
 
 REST = "rest"
 
@@ -106,11 +108,6 @@ def _write(paths, clips, asset, source_file, previews, titles, timings, t0) -> N
     print("time: " + ", ".join(f"{k} {v:.2f} s" for k, v in timings.items()) + f"; total {total:.2f} s")
     for path in list(paths) + list(previews):
         print(f"wrote {path}")
-
-
-def _sampling_times(animator, timings: dict) -> None:
-    for key in ("text", "compile", "sample", "decode"):
-        timings[key] = animator.timings.get(key, 0.0)
 
 
 def _bvh_note(out: pathlib.Path, src: pathlib.Path) -> None:
@@ -249,7 +246,7 @@ def inbetween_main(argv=None) -> int:
             raise CommandError(f"--at {bad[0]} is outside {args.source} ({source.num_frames} "
                                f"frames at 30 fps: 0..{source.num_frames - 1})")
     timings["load"] = time.perf_counter() - t0
-    animator, timings["imports"], timings["checkpoint"] = _load_animator(args.checkpoint)
+    animator, timings["imports"], timings["checkpoint"] = _load_animator(args.checkpoint, args.foot_lock)
     animator.check_frames(at[-1] - at[0] + 1)
     t1 = time.perf_counter()
     rig = animator.prepare(asset)
@@ -257,10 +254,11 @@ def inbetween_main(argv=None) -> int:
     _describe_rig(rig, asset, src, animator)
     plan = apps.inbetween_plan(animator, rig, prompts, source, at, seed=args.seed, samples=args.samples)
     clips = plan.run(animator, args.steps, args.cfg)
-    _sampling_times(animator, timings)
+    sampling_times(animator, timings)
     print(f"in-between: source frames {list(at)} held at {[a - at[0] for a in at]} of "
           f"{clips[0].num_frames} frames")
     _print_held(plan, clips)
+    print_foot_lock(animator.last_foot_lock, [p.name for p in paths])
     titles = [pr for pr in prompts for _ in range(args.samples)]
     _write(paths, clips, asset, source_file, previews, titles, timings, t0)
     return 0
@@ -309,7 +307,7 @@ def edit_main(argv=None) -> int:
                            f"{motion.num_frames} frames of {args.motion}")
     chosen = joint_groups.resolve_joints(asset.skeleton, args.joints)
     timings["load"] = time.perf_counter() - t0
-    animator, timings["imports"], timings["checkpoint"] = _load_animator(args.checkpoint)
+    animator, timings["imports"], timings["checkpoint"] = _load_animator(args.checkpoint, args.foot_lock)
     animator.check_frames(frames)
     t1 = time.perf_counter()
     rig = animator.prepare(asset)
@@ -322,8 +320,9 @@ def edit_main(argv=None) -> int:
     plan = apps.edit_plan(animator, rig, motion, chosen, prompts, start=args.start, frames=frames,
                           seed=args.seed, samples=args.samples)
     clips = plan.run(animator, args.steps, args.cfg)
-    _sampling_times(animator, timings)
+    sampling_times(animator, timings)
     _print_held(plan, clips)
+    print_foot_lock(animator.last_foot_lock, [p.name for p in paths])
     titles = [f"{pr} ({args.joints})" for pr in prompts for _ in range(args.samples)]
     _write(paths, clips, asset, source_file, previews, titles, timings, t0)
     return 0
@@ -376,7 +375,7 @@ def transfer_main(argv=None) -> int:
     if motion_path is not None and preview is not None:
         source_clip = apps.load_motion(motion_path, None, "motion")
     timings["load"] = time.perf_counter() - t0
-    animator, timings["imports"], timings["checkpoint"] = _load_animator(args.checkpoint)
+    animator, timings["imports"], timings["checkpoint"] = _load_animator(args.checkpoint, args.foot_lock)
     frames = animator.check_frames(args.frames)
     t1 = time.perf_counter()
     rigs = [animator.prepare(asset) for asset, _ in loaded]
@@ -391,7 +390,9 @@ def transfer_main(argv=None) -> int:
         print(f"joint bucket {b}: {', '.join(members)} -> one sampler call")
     per_rig = apps.transfer(animator, rigs, prompt, frames=frames, seed=args.seed,
                             samples=args.samples, steps=args.steps, cfg=args.cfg)
-    _sampling_times(animator, timings)
+    sampling_times(animator, timings)
+    print_foot_lock(animator.last_foot_lock, [p.name for files in paths for p in files],
+                    [s.name for s in srcs for _ in range(args.samples)])
     out.mkdir(parents=True, exist_ok=True)
     t1 = time.perf_counter()
     for (asset, source_file), clips, files in zip(loaded, per_rig, paths):

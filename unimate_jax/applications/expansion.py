@@ -13,6 +13,11 @@ the first `blend` generated frames after each join are eased onto the held motio
 keeps the model's frames as they are).
 `join_report` measures the joins: the joint-velocity jump at each join against the clip's median
 frame-to-frame velocity change.
+
+With `Animator(foot_lock=True)` every segment is foot locked as it is decoded, its held overlap
+skipped (so the overlap equals the locked frames it continues); the `blend` frames after a join
+are eased afterwards, so a planted foot may drift by the blend's offset there.
+`animator.last_foot_lock` then holds one report per sample, pooled over the segments.
 """
 from __future__ import annotations
 
@@ -96,6 +101,7 @@ def chain_segments(animator, asset, prompts, *, frames: int | None = None, overl
     segs = animator.generate([Request(rig, prompts[0], seed, s, t) for s in range(samples)],
                              steps=steps, cfg=cfg)
     _add(timings, animator.timings)
+    locks = [[r] for r in animator.last_foot_lock]  # per sample, one FootLockReport per segment
     out = [[s] for s in segs]
     mask = np.zeros((t, rig.num_joints), bool)
     mask[:k] = True
@@ -113,7 +119,13 @@ def chain_segments(animator, asset, prompts, *, frames: int | None = None, overl
         _add(timings, animator.timings)
         for o, s in zip(out, segs):
             o.append(s)
+        for lk, r in zip(locks, animator.last_foot_lock):
+            lk.append(r)
     animator.timings = timings
+    if locks:
+        from unimate_jax.post import FootLockReport
+
+        animator.last_foot_lock = [FootLockReport.combine(lk) for lk in locks]
     return out
 
 

@@ -17,13 +17,25 @@ Per contact joint (`unimate_jax.eval.foot_contact.contact_joints`):
 
 Only local rotations change, so bone lengths (and per-frame translation channels) stay exact.
 Frames farther than the blend width from every segment are returned bit-identical
-(`FootLockInfo.changed_frames`). A rig without contact joints (snake, fish, robot arm) or with a
-flat rest pose is returned unchanged, with `FootLockInfo.reason` saying why: foot locking is
-meant to run on any generated clip, and "nothing to lock" is not an error.
+(`FootLockInfo.changed_frames`).
+
+Held entries (`hold`, a (T, J) mask: the known values of keyframes, edits and chain overlaps)
+are skipped, not restored: a contact joint is not locked at a frame where any joint of its IK
+chain is held, and its lock weight ramps back in over the blend width on either side of such a
+frame (1/6 .. 5/6, as at segment edges), so held rotations come back bit-identical and the foot
+does not pop next to a held pose (inside a segment that comes that close to a held frame the
+joint is only partly pinned). A segment that lies entirely on held frames is dropped.
+
+A rig without contact joints (snake, fish, robot arm) or with a flat rest pose is returned
+unchanged, with `FootLockInfo.reason` saying why: foot locking is meant to run on any generated
+clip, and "nothing to lock" is not an error. `lock_and_measure` also measures the foot-contact
+metrics before and after (`FootLockReport`); `Animator(foot_lock=True)` runs it on every
+decoded clip.
 """
 from __future__ import annotations
 
 import dataclasses
+import time
 from typing import Sequence
 
 import numpy as np
@@ -31,7 +43,8 @@ import numpy as np
 from unimate_jax import kinematics
 from unimate_jax import rotations as rot
 from unimate_jax.errors import UnimateError
-from unimate_jax.eval.foot_contact import (HEIGHT_THRESHOLD, SKATE_THRESHOLD, contact_joints, ground_height,
+from unimate_jax.eval.foot_contact import (HEIGHT_THRESHOLD, SKATE_THRESHOLD, FootContactMetrics,
+                                           contact_joints, foot_contact_metrics, ground_height,
                                            heights_and_displacements, rest_root_height)
 
 FILTER_WINDOW = 5  # median filter over the contact labels, frames
@@ -131,7 +144,7 @@ def _solve_ik(parents, quats, trans, contact, dof, influence, free, targets, *, 
       trans: (F, J, 3) local translations (never changed).
       contact: (C,) target joints; dof: (K,) joints whose rotations may change.
       influence: (C, K) bool, dof k is a strict ancestor of contact c (rotating it moves c).
-      free: (F, K) bool, dof k may move in frame f.
+      free: (F, K) bool, dof k may move in frame f (the others are returned bit-identical).
       targets: (F, C, 3) target positions; all lengths (trans, targets, tolerance, damping) in
         one unit, the rest root height, so that damping and tolerance mean the same on any rig.
     """
@@ -161,16 +174,30 @@ def _solve_ik(parents, quats, trans, contact, dof, influence, free, targets, *, 
         omega *= np.minimum(1.0, max_step / np.maximum(angle, 1e-12))  # stay in the linear regime
         # exp(w) W_k = W_k exp(W_k^T w): the world increment as a right-multiplied local one.
         local = np.einsum("fkji,fkj->fki", world_rot[:, dof], omega)
-        q[todo[:, None], dof[None]] = rot.quat_normalize(
-            rot.quat_mul(q[todo][:, dof], rot.axis_angle_to_quat(local)))
+        old = q[todo][:, dof]
+        new = rot.quat_normalize(rot.quat_mul(old, rot.axis_angle_to_quat(local)))
+        # Entries that may not move keep their bits (a zero step still renormalises).
+        q[todo[:, None], dof[None]] = np.where(free[todo][..., None], new, old)
     return q, error
+
+
+def _hold_cap(hold, chain, frames: int, blend_frames: int):
+    """(T,) cap on one contact joint's lock weight: 0 at frames where its chain holds an entry,
+    k / (blend + 1) k frames away from the nearest such frame, 1 farther; None if nothing is held."""
+    if hold is None:
+        return None
+    blocked = np.flatnonzero(hold[:, chain].any(axis=1))
+    if not blocked.size:
+        return None
+    dist = np.abs(np.arange(frames)[:, None] - blocked[None]).min(axis=1)
+    return np.clip(dist / (blend_frames + 1.0), 0.0, 1.0)
 
 
 def foot_lock(animation, standard_names: Sequence[str], *, up: int = 1,
               height_threshold: float = HEIGHT_THRESHOLD, skate_threshold: float = SKATE_THRESHOLD,
               filter_window: int = FILTER_WINDOW, min_frames: int = MIN_SEGMENT,
               blend_frames: int = BLEND_FRAMES, max_parents: int = MAX_PARENTS, damping: float = 0.1,
-              iterations: int = 50, tolerance: float = 1e-4):
+              iterations: int = 50, tolerance: float = 1e-4, hold=None):
     """Locks the planted contact joints of a clip (module docstring).
 
     Args:
@@ -185,6 +212,9 @@ def foot_lock(animation, standard_names: Sequence[str], *, up: int = 1,
       max_parents: joints of the IK chain above the contact joint (the root is never one).
       damping: the DLS damping lambda, in rest root heights.
       iterations, tolerance: IK iteration cap and target tolerance (in rest root heights).
+      hold: optional (T, J) bool, entries whose local rotation must not change (known values):
+        no joint is locked at a frame where its IK chain holds one, with the lock ramping back
+        in over `blend_frames` around it (module docstring); None holds nothing.
     Returns:
       (animation with the new local rotations, FootLockInfo).
     """
@@ -202,6 +232,11 @@ def foot_lock(animation, standard_names: Sequence[str], *, up: int = 1,
     if min_frames < 1 or blend_frames < 0 or max_parents < 1 or damping <= 0 or iterations < 1:
         raise FootLockError("min_frames, max_parents and iterations must be >= 1, blend_frames >= 0 "
                             "and damping > 0")
+    if hold is not None:
+        hold = np.asarray(hold)
+        if hold.shape != (t, j):
+            raise FootLockError(f"hold mask of shape {hold.shape}; the clip needs ({t}, {j})")
+        hold = hold.astype(bool)
     parents = skel.parents
     contact = contact_joints(standard_names, parents)
     rest = skel.rest_positions
@@ -230,10 +265,16 @@ def foot_lock(animation, standard_names: Sequence[str], *, up: int = 1,
     weights = np.zeros((t, c))
     targets = world_pos[:, list(contact)].copy()  # a weight-0 joint is held where it is
     segments = []
+    dropped = 0  # segments entirely on held frames
     for col, joint in enumerate(contact):
         if not chains[col]:
             continue  # a foot hanging off the root has no chain to move
         runs = contact_segments(raw[:, col], filter_window, min_frames)
+        cap = _hold_cap(hold, chains[col], t, blend_frames)
+        if cap is not None:
+            kept = [(a, b) for a, b in runs if cap[a:b].max() > 0.0]
+            dropped += len(runs) - len(kept)
+            runs = kept
         if not runs:
             continue
         anchors, ramps = [], []
@@ -256,9 +297,15 @@ def foot_lock(animation, standard_names: Sequence[str], *, up: int = 1,
         own = np.where(total[:, None] > 1.0, mix / np.maximum(total, 1e-12)[:, None],
                        mix + (1.0 - total)[:, None] * world_pos[:, joint])
         own[inside] = anchors[np.argmax(ramps[inside], axis=1)]
-        weights[:, col] = np.minimum(total, 1.0)
+        weight = np.minimum(total, 1.0)
+        if cap is not None:  # held frames: no lock there, ramping back in around them
+            own = world_pos[:, joint] + cap[:, None] * (own - world_pos[:, joint])
+            weight = weight * cap
+        weights[:, col] = weight
         targets[:, col] = own
     if not segments:
+        if dropped:
+            return unchanged(f"every contact segment lies on held frames ({dropped} skipped)")
         return unchanged(f"no contact segment of at least {min_frames} frames")
 
     active = np.nonzero(weights.any(axis=1))[0]
@@ -274,3 +321,106 @@ def foot_lock(animation, standard_names: Sequence[str], *, up: int = 1,
     rotations[active] = quats
     info = FootLockInfo(contact, contacts, weights, tuple(segments), length, ground, float(error.max()))
     return animation.replace(rotations=rotations), info
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class FootLockReport:
+    """Foot locking of one clip (or of a chain's segments), measured by `lock_and_measure`.
+
+    Attributes:
+      contact_joints: the contact joint indices (empty for a rig without feet).
+      segments: contact segments locked.
+      before, after: `eval.FootContactMetrics` (Skate, Slide in L, near-ground joint-frames)
+        before and after locking; None where foot contact is undefined (no contact joints, a
+        flat rest pose, a single frame).
+      max_error: `FootLockInfo.max_error` (in L; the largest over combined clips).
+      seconds: wall time of locking and measuring.
+      reason: why nothing was locked ("" when something was).
+      infos: the `FootLockInfo` of each clip behind the report.
+    """
+
+    contact_joints: tuple[int, ...]
+    segments: int
+    before: FootContactMetrics | None
+    after: FootContactMetrics | None
+    max_error: float
+    seconds: float
+    reason: str = ""
+    infos: tuple[FootLockInfo, ...] = ()
+
+    @property
+    def has_contact(self) -> bool:
+        """Whether the rig has contact joints (False: foot locking cannot apply to it)."""
+        return bool(self.contact_joints)
+
+    def summary(self) -> str:
+        """One line: contact joints, segments, Skate and Slide before -> after, time."""
+        if not self.has_contact or self.before is None:
+            return f"nothing to lock: {self.reason}"
+        n = len(self.contact_joints)
+        text = f"{n} contact joint{'s' * (n != 1)}, {self.segments} segment{'s' * (self.segments != 1)}"
+        if self.before.near_ground == 0 and self.after.near_ground == 0:
+            text += ", no contact joint near the ground (skate undefined)"
+        else:
+            text += (f", skate {_fmt(self.before.skate, 3)} -> {_fmt(self.after.skate, 3)}, slide "
+                     f"{_fmt(self.before.slide, 4)} -> {_fmt(self.after.slide, 4)} L")
+        if self.reason:
+            text += f" ({self.reason})"
+        return text + f"; {self.seconds * 1e3:.0f} ms"
+
+    @classmethod
+    def combine(cls, reports: Sequence["FootLockReport"]) -> "FootLockReport":
+        """One report for several clips of one rig (a chain's segments): segments, times and
+        infos add up, the metrics are pooled over the near-ground joint-frames of all clips."""
+        reports = list(reports)
+        if len(reports) == 1:
+            return reports[0]
+        measured = [r for r in reports if r.before is not None]
+
+        def pool(which):
+            ms = [getattr(r, which) for r in measured]
+            n = sum(m.near_ground for m in ms)
+            if not ms:
+                return None
+            if n == 0:
+                return FootContactMetrics(float("nan"), float("nan"), 0)
+            return FootContactMetrics(sum(m.skate * m.near_ground for m in ms if m.near_ground) / n,
+                                      sum(m.slide * m.near_ground for m in ms if m.near_ground) / n, n)
+
+        segments = sum(r.segments for r in reports)
+        reason = "" if segments else next((r.reason for r in reports if r.reason), "")
+        return cls(reports[0].contact_joints, segments, pool("before"), pool("after"),
+                   max(r.max_error for r in reports), sum(r.seconds for r in reports), reason,
+                   tuple(i for r in reports for i in r.infos))
+
+
+def _fmt(value: float, digits: int) -> str:
+    return "n/a" if not np.isfinite(value) else f"{value:.{digits}f}"
+
+
+def lock_and_measure(animation, standard_names: Sequence[str], *, up: int = 1, hold=None,
+                     **kw) -> tuple:
+    """`foot_lock` plus the appendix foot-contact metrics of the clip before and after.
+
+    Args:
+      animation, standard_names, up, hold, **kw: as `foot_lock` (the contact thresholds in `kw`
+        are also the metrics' thresholds).
+    Returns:
+      (locked animation, FootLockReport).
+    """
+    t0 = time.perf_counter()
+    out, info = foot_lock(animation, standard_names, up=up, hold=hold, **kw)
+    before = after = None
+    if info.contact_joints and info.root_height > 0.0 and animation.num_frames >= 2:
+        thresholds = {k: kw[k] for k in ("height_threshold", "skate_threshold") if k in kw}
+
+        def measure(clip):
+            return foot_contact_metrics(kinematics.world_positions(clip), info.contact_joints,
+                                        info.root_height, ground=info.ground, up=up, fps=clip.fps,
+                                        **thresholds)
+
+        before = measure(animation)
+        after = before if out is animation else measure(out)
+    report = FootLockReport(info.contact_joints, len(info.segments), before, after, info.max_error,
+                            time.perf_counter() - t0, info.reason, (info,))
+    return out, report
