@@ -37,4 +37,8 @@ def get_config(arg: str = ""):
                   zoo_clips_per_family=48, zoo_skeletons_per_family=12, zoo_frames=90,
                   real_dirs=("assets:truebones_chicken",)),
         mesh=dict(shape=(-1, 1, 1)))
+    # The shipped checkpoint was trained with the loss averaged over the batch's valid entries
+    # (before the per-sample averaging of the paper became the default); kept so that this
+    # command reproduces it.
+    config.flow.loss_average = "token"
     return config_lib.apply_variants(config, arg, train_lib.TRAIN_VARIANTS)

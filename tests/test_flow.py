@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from unimate_jax import flow
+from unimate_jax.motion import FeatureStats
 from unimate_jax.model.batch import Batch, MotionBatch
 from unimate_jax.model.tadit import TADiT, init_params
 from unimate_jax.model.toy import perturb_zero_params, toy_skeleton_batch
@@ -55,10 +56,18 @@ def test_masked_mse_ignores_padding():
     valid = np.zeros((2, 3, 4), bool)
     valid[0, :2, :3] = True
     valid[1, :, :1] = True
-    ref = ((v - t) ** 2)[valid].sum() / (valid.sum() * 12)
-    np.testing.assert_allclose(flow.masked_mse(jnp.asarray(v), jnp.asarray(t), valid), ref, rtol=1e-5)
+    # the paper's per-sample mean: sample 0 (6 valid entries) weighs as much as sample 1 (3)
+    per = [((v[i] - t[i]) ** 2)[valid[i]].mean() for i in range(2)]
+    np.testing.assert_allclose(flow.masked_mse(jnp.asarray(v), jnp.asarray(t), valid), np.mean(per), rtol=1e-5)
+    token = ((v - t) ** 2)[valid].sum() / (valid.sum() * 12)
+    np.testing.assert_allclose(flow.masked_mse(jnp.asarray(v), jnp.asarray(t), valid, "token"), token, rtol=1e-5)
+    assert abs(np.mean(per) - token) > 1e-3
     v2 = np.where(valid[..., None], v, 1e6)
-    np.testing.assert_allclose(flow.masked_mse(jnp.asarray(v2), jnp.asarray(t), valid), ref, rtol=1e-5)
+    np.testing.assert_allclose(flow.masked_mse(jnp.asarray(v2), jnp.asarray(t), valid), np.mean(per), rtol=1e-5)
+    # a sample without valid entries (all padding) does not count
+    none = np.concatenate([valid, np.zeros((1, 3, 4), bool)])
+    v3, t3 = np.concatenate([v, v[:1] + 5.0]), np.concatenate([t, t[:1]])
+    np.testing.assert_allclose(flow.masked_mse(jnp.asarray(v3), jnp.asarray(t3), none), np.mean(per), rtol=1e-5)
 
 
 def test_geodesic_loss_is_the_rotation_angle_and_uses_denormalised_channels():
@@ -69,17 +78,18 @@ def test_geodesic_loss_is_the_rotation_angle_and_uses_denormalised_channels():
     x1_hat = np.zeros((1, 4, 1, 12), np.float32)
     x1[0, :, 0, 3:9] = matrix_to_rot6d(np.broadcast_to(base, (4, 3, 3)))
     x1_hat[0, :, 0, 3:9] = matrix_to_rot6d(a)
-    d = flow.geodesic_distance(jnp.asarray(x1_hat[..., 3:9]), jnp.asarray(x1[..., 3:9]), eps=1e-7)
-    np.testing.assert_allclose(np.asarray(d)[0, :, 0], angles, atol=2e-3)
     valid = np.array([[[True], [True], [True], [False]]])
+    for k in range(4):  # one valid frame at a time: the loss is that frame's angle
+        one = np.zeros_like(valid)
+        one[0, k] = True
+        np.testing.assert_allclose(flow.geodesic_loss(x1_hat, x1, one, eps=1e-7), angles[k], atol=2e-3)
     np.testing.assert_allclose(flow.geodesic_loss(x1_hat, x1, valid), angles[:3].mean(), atol=2e-3)
     # Normalised features: without the stats the 6-D channels are not rotations any more.
     mean = np.linspace(-0.5, 0.5, 12).astype(np.float32)
     std = np.linspace(0.5, 2.0, 12).astype(np.float32)
-    stats = flow.NormStats(mean * 2, std * 3, mean, std)  # root = joint 0 here
-    root = np.ones((1, 1), bool)
+    stats = FeatureStats(root_mean=mean * 2, root_std=std * 3, joint_mean=mean, joint_std=std)  # root = joint 0
     n_hat, n1 = (x1_hat - mean * 2) / (std * 3), (x1 - mean * 2) / (std * 3)
-    de = lambda x: flow.denormalize(jnp.asarray(x), root, stats)
+    de = lambda x: stats.denormalize(jnp.asarray(x))
     np.testing.assert_allclose(flow.geodesic_loss(de(n_hat), de(n1), valid), angles[:3].mean(), atol=2e-3)
     assert abs(float(flow.geodesic_loss(n_hat, n1, valid)) - angles[:3].mean()) > 1e-2
 

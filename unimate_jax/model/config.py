@@ -58,6 +58,7 @@ def flow_config() -> ml_collections.ConfigDict:
     f.lambda_geo = 0.5
     f.lambda_smooth = 0.1
     f.p_uncond = 0.1
+    f.loss_average = "sample"   # per-sample means (paper); "token": over the batch's valid entries
     f.geodesic_eps = 1e-6
     return f
 
