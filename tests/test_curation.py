@@ -133,7 +133,8 @@ def test_truebones_chicken(tmp_path):
 
 
 def test_gltf_phantom_joints_and_zero_weight_root(tmp_path):
-    from unimate_jax.io.gltf import RiggedAsset, save_gltf
+    from unimate_jax.io.asset import RiggedAsset
+    from unimate_jax.io.gltf import save_gltf
 
     rig = zoo.make_rig("biped", np.random.default_rng(0))
     clip = zoo.make_clip(rig, "walk", np.random.default_rng(1), frames=20).animation

@@ -188,7 +188,7 @@ def test_linear_blend_skinning_matches_asset_deform(random_animation):
     import jax
     import jax.numpy as jnp
 
-    from unimate_jax.io.gltf import RiggedAsset
+    from unimate_jax.io.asset import RiggedAsset
 
     anim = random_animation(3, num_joints=9, num_frames=6, translations=True)
     skel = anim.skeleton

@@ -308,7 +308,7 @@ def test_augmentation_reaches_batches(dataset):
 
 def test_text_interfaces():
     enc = loader_lib.HashingTextEncoder(dim=16)
-    tok, mask = enc.encode_tokens(["a dog runs", "A dog runs fast!"])
+    tok, mask = enc.encode(["a dog runs", "A dog runs fast!"])
     assert tok.shape == (2, 4, 16) and mask.sum(1).tolist() == [3, 4]
     np.testing.assert_array_equal(tok[0, :3], tok[1, :3])  # same words, same vectors
     e = enc.embed(["a dog runs", "a dog runs fast", "the lamp rotates"])
@@ -316,7 +316,7 @@ def test_text_interfaces():
     np.testing.assert_allclose(np.linalg.norm(e, axis=-1), 1.0, rtol=1e-6)
     with pytest.raises(loader_lib.LoaderError, match="empty"):
         enc.embed([" "])
-    with pytest.raises(loader_lib.LoaderError, match="encode_tokens"):
+    with pytest.raises(loader_lib.LoaderError, match="no encode/embed methods"):
         loader_lib._text_interface(object())
 
 
@@ -336,12 +336,12 @@ def test_real_text_encoder_through_embedding_cache(dataset, tmp_path):
     assert batch.motion.text_tokens.shape == (4, 8, encoder.dim)
     for r, i in enumerate(ld.sampler[0]):
         rec = dataset[i]
-        options = [loader_lib.fit_text(*cache.get_tokens([c]), 8) for c in rec.captions]
+        options = [loader_lib.fit_text(*cache.encode([c]), 8) for c in rec.captions]
         assert any(np.allclose(batch.motion.text_tokens[r], t[0], atol=1e-6)
                    and (batch.motion.text_mask[r] == m[0]).all() for t, m in options)
         jn = rec.skeleton.num_joints
         np.testing.assert_allclose(batch.skeleton.name_emb[r, :jn],
-                                   cache.get(list(rec.standard_names)), atol=1e-6)
+                                   cache.embed(list(rec.standard_names)), atol=1e-6)
 
 
 def test_rejected_augmentations_fall_back_to_the_source_clip(dataset):

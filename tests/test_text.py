@@ -258,47 +258,105 @@ class _Counting:
 def test_cache_hits_misses_and_persistence(minilm, tmp_path):
     enc = _Counting(minilm)
     c = cache.EmbeddingCache(tmp_path, enc)
-    first = c.get(["Hip", "Tail", "Hip"])
+    first = c.embed(["Hip", "Tail", "Hip"])
     assert (enc.calls, enc.texts) == (1, 2)  # one batched call, duplicates computed once
     assert c.stats.misses == 2
     np.testing.assert_array_equal(first[0], first[2])
     np.testing.assert_allclose(first, minilm.embed(["Hip", "Tail", "Hip"]), atol=1e-6)
 
-    again = c.get(["Tail", "Neck"])
+    again = c.embed(["Tail", "Neck"])
     assert (enc.calls, enc.texts) == (2, 3) and c.stats.memory_hits == 1 and c.stats.misses == 3
     np.testing.assert_array_equal(again[0], first[1])
 
     # A fresh instance (a new process) reads the files; the encoder is not called.
     enc2 = _Counting(minilm)
     c2 = cache.EmbeddingCache(tmp_path, enc2)
-    np.testing.assert_array_equal(c2.get(["Hip", "Tail", "Neck"]), np.stack([first[0], first[1], again[1]]))
+    np.testing.assert_array_equal(c2.embed(["Hip", "Tail", "Neck"]), np.stack([first[0], first[1], again[1]]))
     assert enc2.calls == 0 and c2.stats.disk_hits == 3
     assert not list(tmp_path.glob(".tmp-*"))
 
     # Another encoder id (e.g. a changed checkpoint) must not reuse those vectors.
     enc3 = _Counting(minilm, id_suffix="-other")
-    assert cache.EmbeddingCache(tmp_path, enc3).get(["Hip"]).shape == (1, 384) and enc3.texts == 1
+    assert cache.EmbeddingCache(tmp_path, enc3).embed(["Hip"]).shape == (1, 384) and enc3.texts == 1
 
 
 def test_cache_recovers_from_torn_file(minilm, tmp_path):
     enc = _Counting(minilm)
     c = cache.EmbeddingCache(tmp_path, enc)
-    good = c.get(["Spine"])
+    good = c.embed(["Spine"])
     (tmp_path / f"{c.key('Spine')}.npy").write_bytes(b"\x93NUMPY garbage")
     c2 = cache.EmbeddingCache(tmp_path, enc)
-    np.testing.assert_allclose(c2.get(["Spine"]), good, atol=1e-6)
+    np.testing.assert_allclose(c2.embed(["Spine"]), good, atol=1e-6)
     assert c2.stats.misses == 1 and enc.texts == 2
 
 
 def test_cache_tokens(minilm, tmp_path):
     c = cache.EmbeddingCache(tmp_path, minilm)
     texts = ["a bird flaps its wings", "Head"]
-    tokens, mask = c.get_tokens(texts)
+    tokens, mask = c.encode(texts)
     ref_tokens, ref_mask = minilm.encode(texts)
     np.testing.assert_array_equal(mask, ref_mask)
     np.testing.assert_allclose(tokens, ref_tokens, atol=1e-5)
-    t2, m2 = cache.EmbeddingCache(tmp_path, minilm).get_tokens(texts[::-1])
+    t2, m2 = cache.EmbeddingCache(tmp_path, minilm).encode(texts[::-1])
     np.testing.assert_array_equal(t2[0, : m2[0].sum()], tokens[1, : mask[1].sum()])
+
+
+class _CharTokenizer:
+    """Token ids from characters (vocabulary 100): a stand-in tokenizer for tiny random encoders."""
+
+    def __call__(self, texts, add_special_tokens=True, truncation=True, max_length=None):
+        return {"input_ids": [[1 + ord(ch) % 99 for ch in t][:max_length] for t in texts]}
+
+
+def _any_encoder(kind, request):
+    """Every kind of encoder the cache sits on: the loader's hashing encoder, TextEncoders over
+    tiny random BERT and T5 modules (no checkpoint, no torch), and the packaged MiniLM."""
+    if kind == "hashing":
+        from unimate_jax.data.loader import HashingTextEncoder
+
+        return HashingTextEncoder(dim=16)
+    if kind == "minilm":
+        return request.getfixturevalue("minilm")
+    import jax
+
+    if kind == "bert":
+        module = bert.BertEncoder(bert.BertConfig(vocab_size=100, hidden_size=32, num_hidden_layers=1,
+                                                  num_attention_heads=4, intermediate_size=64,
+                                                  max_position_embeddings=64))
+    else:
+        module = t5.T5Encoder(t5.T5Config(vocab_size=100, d_model=32, d_kv=8, d_ff=64, num_layers=1, num_heads=4,
+                                          relative_attention_num_buckets=8, relative_attention_max_distance=20))
+    ids, mask = np.ones((1, 4), np.int32), np.ones((1, 4), bool)
+    params = module.init(jax.random.key(0), ids, mask)["params"]
+    return encoder.TextEncoder(module, params, _CharTokenizer(), name=f"tiny-{kind}", max_length=64,
+                               fingerprint=kind)
+
+
+@pytest.mark.parametrize("kind", ["hashing", "bert", "t5", "minilm"])
+def test_cache_works_over_every_encoder(kind, request, tmp_path):
+    """`EmbeddingCache(dir, encoder)` gives what the encoder gives (`embed` pooled, `encode`
+    tokens), from disk the second time, and stands in for the encoder in the data loader."""
+    from unimate_jax.data import loader
+
+    enc = _any_encoder(kind, request)
+    counting = _Counting(enc)
+    c = cache.EmbeddingCache(tmp_path, counting)
+    texts = ["a dog runs forward", "Left Foot", "a dog runs forward"]
+    pooled = c.embed(texts)
+    assert pooled.shape == (3, enc.dim) and pooled.dtype == np.float32
+    np.testing.assert_allclose(pooled, enc.embed(texts), atol=1e-5)
+    tokens, mask = c.encode(texts)
+    ref_tokens, ref_mask = enc.encode(texts)
+    for i in range(len(texts)):
+        n = int(ref_mask[i].sum())
+        assert mask[i].sum() == n and not tokens[i, n:].any()
+        np.testing.assert_allclose(tokens[i, :n], ref_tokens[i, :n], atol=1e-5)
+    assert counting.texts == 4  # two unique texts, once per kind of entry
+    again = cache.EmbeddingCache(tmp_path, counting)  # a new process reads the files
+    np.testing.assert_array_equal(again.embed(texts), pooled)
+    np.testing.assert_array_equal(again.encode(texts)[0], tokens)
+    assert counting.texts == 4 and again.stats.disk_hits == 4
+    assert loader._text_interface(c) is c
 
 
 def test_encoder_id_tracks_checkpoint_file(tiny_bert, tmp_path, minilm):

@@ -227,8 +227,11 @@ def test_naming_styles_respell_names_but_keep_what_the_rules_read(family):
         # Object parts have labels outside the vocabulary; Mixamo's aliases ('LeftLeg' is a shin)
         # are a humanoid convention, so only a biped keeps every label under them.
         if family not in ("robot_arm", "desk_lamp") and (style != "mixamo" or family == "biped"):
-            # Conventions may refine a label (3ds Max 'Finger0' is a thumb), never change most.
-            same = np.mean([a == b for a, b in zip(names.standardize(raw), std)])
+            # Conventions may refine a label (3ds Max 'Finger0' is a thumb), never change most;
+            # the humanoid-derived ones spell a quadruped's front legs as arms.
+            arms = (zoo.ARM_NAMED_FRONT_LEGS if style in zoo.ARM_FRONT_LEG_STYLES else {})
+            front = {i for i, n in enumerate(base.skeleton.names) if zoo.split_side(n)[1] in arms}
+            same = np.mean([a == b for i, (a, b) in enumerate(zip(names.standardize(raw), std)) if i not in front])
             assert same >= 0.9, (style, same)
         # The facing pair may pick another mirrored part; the facing direction must not change.
         got = names.facing_pair(names.standardize(raw), raw)
@@ -253,3 +256,52 @@ def test_make_zoo_draws_styles_per_skeleton(tmp_path):
     first = summary.clips[0]
     names_in_file = load_bvh(tmp_path / first["path"]).skeleton.names
     assert {"blender": ".L", "unreal": "_l", "mixamo": "mixamorig:"}[first["style"]] in "".join(names_in_file)
+
+
+@pytest.mark.parametrize("family", ["biped", "quadruped", "hexapod", "spider", "crab", "bird"])
+def test_scripted_walks_plant_their_feet_and_travel_at_the_root_speed(family):
+    """Stance feet stay put (the old sinusoidal swing skated on 0.8-1.0 of the near-ground frames;
+    now at most 0.05 for walks and 0.1 for runs over 30 seeds), and the feet keep up with the root."""
+    from unimate_jax.eval import foot_contact as fc
+
+    speeds = {}
+    for seed in range(3):
+        rig = zoo.make_rig(family, np.random.default_rng([seed, 1]))
+        tips = [leg.joints[-1] for leg in rig.group("legs")]  # hexapod and crab legs have no foot names
+        for m in ("walk", "run"):
+            if m not in zoo.FAMILY_MOTIONS[family]:
+                continue
+            clip = zoo.make_clip(rig, m, np.random.default_rng([seed, 2]), frames=60)
+            anim = clip.animation
+            rest = anim.skeleton.rest_positions
+            length = fc.rest_root_height(rest)
+            pos = kinematics.world_positions(anim)
+            bar = 0.1 if m == "walk" else 0.2
+            metrics = fc.foot_contact_metrics(pos, tips, length, ground=fc.ground_height(rest), fps=anim.fps)
+            assert metrics.skate < bar, (m, seed, metrics)
+            std = names.standardize(list(anim.skeleton.names))
+            if fc.contact_joints(std, anim.skeleton.parents):  # the metric's own contact joints
+                assert fc.animation_foot_contact(anim, std).skate < bar, (m, seed)
+            # In stance (a tip at its rest height) the tip does not move at all.
+            for t in tips:
+                down = np.abs(pos[:, t, 1] - rest[t, 1]) < 1e-3 * length
+                assert down.mean() > 0.4, (m, anim.skeleton.names[t])
+                step = np.linalg.norm(np.diff(pos[:, t, ::2], axis=0), axis=-1)[down[1:] & down[:-1]]
+                assert step.max() < 1e-6 * length, (m, anim.skeleton.names[t])
+            # The root moves at the speed the steps are matched to, and the feet travel with it.
+            root = anim.root_positions[-1, 2] - anim.root_positions[0, 2]
+            assert root == pytest.approx(clip.info["speed"] * 59 / zoo.FPS, rel=1e-9)
+            np.testing.assert_array_less(np.abs((pos[-1, tips, 2] - pos[0, tips, 2]) / root - 1), 0.5)
+            speeds.setdefault(m, []).append(clip.info["speed"] / length)
+    if "run" in speeds:
+        assert np.mean(speeds["run"]) > 1.5 * np.mean(speeds["walk"])
+
+
+def test_zoo_quadruped_front_feet_are_contact_joints_unless_named_as_arms():
+    from unimate_jax.eval import foot_contact as fc
+
+    base = zoo.make_rig("quadruped", np.random.default_rng(0))
+    for style, feet in ((None, 4), ("blender", 4), ("unreal", 4), ("truebones", 2), ("mixamo", 2)):
+        rig = base if style is None else zoo.restyle(base, style)
+        std = names.standardize(list(rig.skeleton.names))
+        assert len(fc.contact_joints(std, rig.skeleton.parents)) == feet, style

@@ -282,7 +282,7 @@ class Animator:
             timings["foot_lock"] = 0.0
         t0 = time.perf_counter()
         prompts = {r.prompt: self._check_prompt(r.prompt) for r in requests}
-        tokens, tmask = self.text.encode_tokens(list(dict.fromkeys(prompts.values())))
+        tokens, tmask = self.text.encode(list(dict.fromkeys(prompts.values())))
         tokens, tmask = fit_text(np.asarray(tokens, np.float32), np.asarray(tmask, bool),
                                   int(self.config.data.get("text_length", 32)))
         row_of = {p: i for i, p in enumerate(dict.fromkeys(prompts.values()))}

@@ -24,7 +24,7 @@ COMMANDS = {
     "export": ("unimate_jax.model_file", "write a training workdir's EMA params + stats + config as one model file"),
     "inspect": ("unimate_jax.cli", "print joints, frames, fps, standardised names and the facing pair of a BVH/GLB file"),
     "model-info": ("unimate_jax.model.info", "print the parameter count and forward FLOPs of a model config"),
-    "zoo": ("unimate_jax.data.zoo", "generate the procedural skeleton zoo (BVH + captions)"),
+    "zoo": ("unimate_jax.data.zoo.writer", "generate the procedural skeleton zoo (BVH + captions)"),
     "preprocess": ("unimate_jax.data.curation", "curate BVH/glTF sources into training shards (Alg. 1)"),
     "train": ("unimate_jax.train.loop", "train TADiT from a config (resumes automatically)"),
 }

@@ -20,8 +20,8 @@ Groups (each a union of whole limbs, so a group always holds the joints below it
   head          head limbs (neck, head, jaw, eyes, ears, ...)
   tail          tail limbs
   arms, left_arm, right_arm
-                arm limbs (a zoo or Mixamo quadruped's front legs are named arms: they are
-                its arms here too, and also in `legs`)
+                arm limbs (a Mixamo or 3ds Max Biped quadruped's front legs are named arms:
+                they are its arms here too, and also in `legs`)
   wings         wing limbs (Wing/Feather names); on a rig without any, the arm limbs that hold
                 no hand (no Hand/Palm/Wrist/Forearm/Elbow/named finger/pincer/claw), as on Truebones birds
                 whose wing bones are called Finger

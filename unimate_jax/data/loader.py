@@ -30,7 +30,7 @@ An augmented clip that fails the self-consistency check is replaced by its un-au
 (counted in `Loader.stats["rejected"]`) rather than by another clip, which keeps the sampled batch
 composition, and therefore resumption and the process split, independent of augmentation outcomes.
 
-Text: any object with `encode_tokens(texts) -> (tokens (N, L', D), mask (N, L'))` and
+Text: any object with `encode(texts) -> (tokens (N, L', D), mask (N, L'))` and
 `embed(texts) -> (N, D)` (`text.EmbeddingCache` and `text.TextEncoder` have both). Without one, the
 loader uses `HashingTextEncoder`, a deterministic bag-of-words encoder for CPU-scale experiments.
 """
@@ -106,7 +106,7 @@ class HashingTextEncoder:
             raise LoaderError(f"empty or non-string text {text!r}: expected a caption or joint name")
         return (_WORD.findall(text.lower()) or [text.strip().lower()])[: self.max_tokens]
 
-    def encode_tokens(self, texts: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
+    def encode(self, texts: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
         words = [self._tokens(t) for t in texts]
         length = max((len(w) for w in words), default=1)
         tokens = np.zeros((len(words), length, self.dim), np.float32)
@@ -117,7 +117,7 @@ class HashingTextEncoder:
         return tokens, mask
 
     def embed(self, texts: Sequence[str]) -> np.ndarray:
-        tokens, mask = self.encode_tokens(texts)
+        tokens, mask = self.encode(texts)
         mean = tokens.sum(1) / np.maximum(mask.sum(1, keepdims=True), 1)
         return mean / np.maximum(np.linalg.norm(mean, axis=-1, keepdims=True), 1e-12)
 
@@ -125,9 +125,9 @@ class HashingTextEncoder:
 def _text_interface(text, dim: int = 32):
     if text is None:
         return HashingTextEncoder(dim)
-    if hasattr(text, "encode_tokens") and hasattr(text, "embed"):
+    if hasattr(text, "encode") and hasattr(text, "embed"):
         return text  # HashingTextEncoder, text.TextEncoder, text.EmbeddingCache
-    raise LoaderError(f"text_cache {type(text).__name__} has no encode_tokens/embed methods "
+    raise LoaderError(f"text_cache {type(text).__name__} has no encode/embed methods "
                       f"(use a text.EmbeddingCache, a text.TextEncoder or HashingTextEncoder)")
 
 
@@ -273,7 +273,7 @@ class Loader:
             x1[r, :, : desc.num_joints] = self.dataset.stats.normalize(window)
             x1[r] *= mask[:, None, None]
             frame_mask[r] = mask
-        tokens, tmask = self.text.encode_tokens([c[2] for c in clips])
+        tokens, tmask = self.text.encode([c[2] for c in clips])
         tokens, tmask = fit_text(np.asarray(tokens, np.float32), np.asarray(tmask, bool),
                                   cfg.text_length)
         skeleton = build_skeleton_batch([c[3] for c in clips], [c[4] for c in clips], jb,

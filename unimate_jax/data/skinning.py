@@ -23,7 +23,8 @@ from pathlib import Path
 import numpy as np
 
 from unimate_jax.errors import UnimateError
-from unimate_jax.io.gltf import RiggedAsset, save_gltf
+from unimate_jax.io.asset import RiggedAsset
+from unimate_jax.io.gltf import save_gltf
 from unimate_jax.skeleton import Skeleton
 
 DEMO_SEED = 9  # fox-like: long low body, five-joint tail, two-joint neck (28 joints)

@@ -15,7 +15,8 @@ import numpy as np
 from unimate_jax.io.bvh import BVHLayout, load_bvh, read_layout, save_bvh
 from unimate_jax.io.errors import BVHError, FormatError, GLTFError
 from unimate_jax.io.fbx import FBXError, convert_fbx
-from unimate_jax.io.gltf import RiggedAsset, add_animation, load_gltf, save_gltf
+from unimate_jax.io.asset import RiggedAsset
+from unimate_jax.io.gltf import add_animation, load_gltf, save_gltf
 
 __all__ = ["load", "load_source", "save_like", "load_bvh", "save_bvh", "read_layout", "BVHLayout",
            "load_gltf", "save_gltf", "add_animation", "convert_fbx", "RiggedAsset", "FormatError",

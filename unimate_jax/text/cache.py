@@ -43,7 +43,9 @@ class EmbeddingCache:
     """Pooled embeddings (and optionally token states) of `encoder`, memoised in `directory`.
 
     `encoder` is anything with `id`, `dim`, `embed(texts) -> (N, D)` and
-    `encode(texts) -> ((N, L, D), (N, L))`, normally a `TextEncoder`.
+    `encode(texts) -> ((N, L, D), (N, L))`: a `TextEncoder` (BERT / MiniLM or T5) or the data
+    loader's `HashingTextEncoder`. The cache has the same two methods, so it stands in for its
+    encoder wherever one is expected (the data loader, `animate`).
     """
 
     def __init__(self, directory: str | os.PathLike, encoder):
@@ -97,15 +99,13 @@ class EmbeddingCache:
                 found[key] = self._memory[key] = value
         return [found[k] for k in keys]
 
-    def get(self, texts: Sequence[str]) -> np.ndarray:
+    def embed(self, texts: Sequence[str]) -> np.ndarray:
         """Pooled embeddings (N, D) float32 of `texts` (duplicates computed once)."""
         _check_list(texts)
         rows = self._lookup(texts, "pooled", ".npy", 1, lambda miss: list(self.encoder.embed(miss)))
         return np.stack(rows) if rows else np.zeros((0, self.encoder.dim), np.float32)
 
-    embed = get  # the data loader's text interface: embed / encode_tokens
-
-    def get_tokens(self, texts: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
+    def encode(self, texts: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
         """Token states (N, L, D) float32 (zero-padded) and mask (N, L) bool of `texts`.
 
         L is the longest entry rounded up to a multiple of 16, as `TextEncoder.encode` pads.
@@ -124,5 +124,3 @@ class EmbeddingCache:
             tokens[i, : r.shape[0]] = r
             mask[i, : r.shape[0]] = True
         return tokens, mask
-
-    encode_tokens = get_tokens

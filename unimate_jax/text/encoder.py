@@ -283,8 +283,6 @@ class TextEncoder:
                 mask[i, :k] = True
         return tokens, mask
 
-    encode_tokens = encode  # the data loader's text interface: embed / encode_tokens
-
     def embed(self, texts: Sequence[str]) -> np.ndarray:
         """Pooled sentence embeddings (N, D) float32."""
         ids = self.token_ids(texts)

@@ -88,7 +88,10 @@ def real_clip_dirs(config) -> list[pathlib.Path]:
 def _zoo_key(config) -> str:
     d = config.data
     spec = {"families": list(d.zoo_families), "clips_per_family": int(d.zoo_clips_per_family),
-            "frames": int(d.zoo_frames), "seed": int(d.zoo_seed), "format": 1}
+            "frames": int(d.zoo_frames), "seed": int(d.zoo_seed),
+            # format 2: planted-foot gait and leg-named quadruped front feet (zoo/gait.py);
+            # caches of the sliding format-1 gait are not reused.
+            "format": 2}
     # Keys added later enter the hash only when set, so existing caches keep their names.
     if int(d.get("zoo_skeletons_per_family", 2)) != 2:
         spec["skeletons_per_family"] = int(d.zoo_skeletons_per_family)
