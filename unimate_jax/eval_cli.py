@@ -11,23 +11,12 @@ import argparse
 import json
 import pathlib
 
+from unimate_jax.animate_cli import _positive
 from unimate_jax.errors import UnimateError
 
 
 class EvaluateError(UnimateError):
     """Bad arguments or paths of `unimate evaluate`."""
-
-
-def _positive(kind):
-    def parse(text):
-        try:
-            value = kind(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-        if value <= 0:
-            raise argparse.ArgumentTypeError(f"must be > 0, got {text!r}")
-        return value
-    return parse
 
 
 def _writable_file(path: pathlib.Path, flag: str) -> pathlib.Path:
