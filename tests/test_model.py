@@ -311,7 +311,8 @@ def test_return_attention_sows_maps(cfg, model, params):
 
 
 def test_bad_inputs_raise_clear_errors(cfg):
-    assert batch_lib.joint_bucket(5) == 16 and batch_lib.joint_bucket(61) == 64
+    # multiples of 8 up to 64, then of 16: a 41-joint rig runs at 48, not 64
+    assert [batch_lib.joint_bucket(n) for n in (5, 41, 61, 65, 113)] == [8, 48, 64, 80, 128]
     assert batch_lib.joint_bucket(5, cfg.model.joint_buckets) == 8
     with pytest.raises(batch_lib.BatchError, match="200 joints.*largest joint bucket 128"):
         batch_lib.joint_bucket(200)
