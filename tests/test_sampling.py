@@ -206,9 +206,8 @@ def _loop_body_ops(hlo: str) -> list[str]:
         return out
 
     # The scan is the while loop with the known trip count `num_steps` (the RNG has its own).
-    body = [m.group(2) for m in re.finditer(r'while\(.*?body=%?([\w.\-]+).*?"known_trip_count":\{"n":"(\d+)"', hlo)]
     names = re.findall(r'while\(.*?body=%?([\w.\-]+).*?"known_trip_count":\{"n":"7"\}', hlo)
-    assert len(names) == 1, body
+    assert len(names) == 1, names
     return walk(names[0], set())
 
 
