@@ -146,3 +146,72 @@ def test_truebones_split_end_to_end_on_stand_in_clips(tiny_model, tmp_path, caps
     assert overall["text_clips"] == 43 and overall["text_unmapped"] == 15
     assert overall["fid"] is not None and report["skeletons"]["Crab"]["references"] == 3  # T-pose excluded
     assert "bipedal" in stdout and "serpentine" in (tmp_path / "out" / "report.md").read_text()
+
+
+def _results_tables():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("results_tables", ROOT / "benchmarks" / "results_tables.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_results_tables_commands_and_rows(tiny_eval, tmp_path):
+    rt = _results_tables()
+    assert rt.parse_variants("default=runs/x, no_topo", tmp_path) == [
+        ("default", Path("runs/x")), ("no_topo", tmp_path / "no_topo")]
+    assert rt.train_command("configs/default.py", "default", Path("w")) == [
+        "train", "--config", "configs/default.py", "--workdir", "w"]
+    assert rt.train_command("configs/tiny.py", "no_topo", Path("w"), "train_steps=2")[2] == \
+        "configs/tiny.py:no_topo,train_steps=2"
+    report = json.loads((tiny_eval[2] / "report.json").read_text())
+    other = json.loads(json.dumps(report))
+    other["overall"]["fid"] = 12.5
+    lines = rt.models_table({"default": report, "no_topo": other}).splitlines()
+    assert lines[0].startswith("| model | FID | Div |") and "spider FID" in lines[0] and "biped Top-1" in lines[0]
+    assert len(lines) == 4 and lines[3].startswith("| no_topo | 12.50 |")
+    assert lines[2].startswith(f"| default | {report['overall']['fid']:.2f} | {report['overall']['diversity']:.3f} |")
+    rows = rt.sampler_table({(10, 3.0): report, (2, 1.0): other}).splitlines()
+    per_clip = report["seconds"]["generate"] / report["clips"]
+    assert rows[2].startswith("| 2 | 1 | 12.50 |") and rows[3].startswith("| 10 | 3 |")
+    assert rows[3].endswith(f"| {per_clip:.2f} |")
+
+
+def test_results_tables_sampler_end_to_end(tiny_model, tmp_path, capsys):
+    rt = _results_tables()
+    assert rt.main(["sampler", "--checkpoint", str(tiny_model), "--eval", "zoo_heldout:tiny", "--steps", "2",
+                    "--cfg", "1,3", "--out", str(tmp_path / "s"), "--write", str(tmp_path / "t.json")]) == 0
+    out = capsys.readouterr().out
+    assert "$ unimate evaluate --config zoo_heldout:tiny" in out and "--cfg 3.0" in out
+    saved = json.loads((tmp_path / "t.json").read_text())
+    assert saved["table"].splitlines()[2].startswith("| 2 | 1 |") and saved["table"] in out
+    assert {r["cfg"] for r in saved["reports"].values()} == {1.0, 3.0}
+    # the two scales sample different clips
+    a, b = (tmp_path / "s" / "steps2_cfg1" / "clips"), (tmp_path / "s" / "steps2_cfg3" / "clips")
+    assert sorted(p.name for p in a.iterdir()) == sorted(p.name for p in b.iterdir())
+    assert any(p.read_bytes() != (b / p.name).read_bytes() for p in a.iterdir())
+
+
+@pytest.mark.slow
+def test_results_tables_models_end_to_end(tmp_path, capsys, monkeypatch):
+    """Trains the tiny config and its no_topo ablation for 2 steps each, evaluates both, tables them;
+    a rerun trains nothing and samples nothing."""
+    monkeypatch.chdir(ROOT)
+    rt = _results_tables()
+    argv = ["models", "--config", "configs/tiny.py", "--train-variant", "train_steps=2", "--variants",
+            "default,no_topo", "--runs", str(tmp_path), "--eval", "zoo_heldout:tiny", "--steps", "2",
+            "--write", str(tmp_path / "t.json")]
+    assert rt.main(argv) == 0
+    out = capsys.readouterr().out
+    assert out.count("$ unimate train") == 2 and "configs/tiny.py:no_topo,train_steps=2" in out
+    rows = [line for line in out.splitlines() if line.startswith("| default |") or line.startswith("| no_topo |")]
+    assert len(rows) == 2
+    # (2 steps leave the EMA weights at their init, where the zero-init AdaLN gates make both
+    # models sample alike: the rows are compared by their checkpoints, not their figures)
+    saved = json.loads((tmp_path / "t.json").read_text())["reports"]
+    assert saved["default"]["checkpoint"] == str(tmp_path / "default")
+    assert saved["no_topo"]["checkpoint"] == str(tmp_path / "no_topo")
+    assert rt.main(argv) == 0
+    again = capsys.readouterr().out
+    assert "nothing to do" in again and again.count("8 already done, 0 to sample") == 2
