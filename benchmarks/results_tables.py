@@ -78,17 +78,21 @@ def _cells(overall: dict) -> list[str]:
 
 
 def models_table(reports: dict[str, dict]) -> str:
-    """Markdown: one row per model (overall), then the per-group (seen / held-out) Top-1 and FID."""
-    groups = list(dict.fromkeys(g for r in reports.values() for g in r["groups"]))
-    head = ["model"] + [h for h, *_ in COLUMNS] + [f"{g} {m}" for g in groups for m in ("FID", "Top-1")]
+    """Markdown: one row per model (overall figures), then one row per morphology (group) with
+    each model's FID, Top-1 and Skate."""
+    head = ["model"] + [h for h, *_ in COLUMNS]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for name, r in reports.items():
-        extra = []
-        for g in groups:
+    lines += ["| " + " | ".join([name] + _cells(r["overall"])) + " |" for name, r in reports.items()]
+    groups = list(dict.fromkeys(g for r in reports.values() for g in r["groups"]))
+    per = [("FID", "fid", ".2f"), ("Top-1", "text_top1", ".2f"), ("Skate", "skate", ".3f")]
+    head = ["morphology"] + [f"{name} {h}" for name in reports for h, _, _ in per]
+    lines += ["", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for g in groups:
+        cells = []
+        for r in reports.values():
             m = r["groups"].get(g, {})
-            extra += ["-" if m.get("fid") is None else f"{m['fid']:.2f}",
-                      "-" if m.get("text_top1") is None else f"{m['text_top1']:.2f}"]
-        lines.append("| " + " | ".join([name] + _cells(r["overall"]) + extra) + " |")
+            cells += ["-" if m.get(k) is None else format(m[k], f) for _, k, f in per]
+        lines.append("| " + " | ".join([g] + cells) + " |")
     return "\n".join(lines)
 
 

@@ -29,7 +29,7 @@ def get_config(arg: str = ""):
     config = config_lib.base_config(**model_overrides())
     train_lib.add_sections(
         config,
-        train=dict(steps=2000, batch_size=8, learning_rate=7e-4, log_every=10, checkpoint_every=100,
+        train=dict(steps=1200, batch_size=8, learning_rate=7e-4, log_every=10, checkpoint_every=100,
                    warmup_fraction=0.03),
         data=dict(text_encoder="minilm", num_frames=60, prefetch=1,
                   zoo_families=tuple(f for f in zoo.FAMILIES if f not in HELD_OUT_FAMILIES),
@@ -37,8 +37,4 @@ def get_config(arg: str = ""):
                   zoo_clips_per_family=48, zoo_skeletons_per_family=12, zoo_frames=90,
                   real_dirs=("assets:truebones_chicken",)),
         mesh=dict(shape=(-1, 1, 1)))
-    # The shipped checkpoint was trained with the loss averaged over the batch's valid entries
-    # (before the per-sample averaging of the paper became the default); kept so that this
-    # command reproduces it.
-    config.flow.loss_average = "token"
     return config_lib.apply_variants(config, arg, train_lib.TRAIN_VARIANTS)

@@ -168,10 +168,16 @@ def test_results_tables_commands_and_rows(tiny_eval, tmp_path):
     report = json.loads((tiny_eval[2] / "report.json").read_text())
     other = json.loads(json.dumps(report))
     other["overall"]["fid"] = 12.5
+    other["groups"]["spider"]["fid"] = 3.25
     lines = rt.models_table({"default": report, "no_topo": other}).splitlines()
-    assert lines[0].startswith("| model | FID | Div |") and "spider FID" in lines[0] and "biped Top-1" in lines[0]
-    assert len(lines) == 4 and lines[3].startswith("| no_topo | 12.50 |")
+    assert lines[0].startswith("| model | FID | Div |") and len(lines) == 9 and lines[4] == ""
+    assert lines[3].startswith("| no_topo | 12.50 |")
     assert lines[2].startswith(f"| default | {report['overall']['fid']:.2f} | {report['overall']['diversity']:.3f} |")
+    assert lines[5] == ("| morphology | default FID | default Top-1 | default Skate | no_topo FID | no_topo Top-1 "
+                        "| no_topo Skate |")
+    spider = report["groups"]["spider"]
+    assert lines[7].startswith(f"| spider | {spider['fid']:.2f} | {spider['text_top1']:.2f} |")
+    assert "| 3.25 |" in lines[7] and lines[8].startswith("| biped |")
     rows = rt.sampler_table({(10, 3.0): report, (2, 1.0): other}).splitlines()
     per_clip = report["seconds"]["generate"] / report["clips"]
     assert rows[2].startswith("| 2 | 1 | 12.50 |") and rows[3].startswith("| 10 | 3 |")
