@@ -62,7 +62,7 @@ def make_tiny_model_file(path, frames: int = 8):
     from unimate_jax.config_loading import load_config
     from unimate_jax.model.tadit import TADiT, init_params
     from unimate_jax.model.toy import perturb_zero_params
-    from unimate_jax.train.checkpoint import fingerprint
+    from unimate_jax.model.fingerprint import fingerprint
 
     config = load_config(str(ROOT / f"configs/tiny.py:frames={frames}"))
     params = init_params(TADiT(config.model), jax.random.key(1))

@@ -273,7 +273,8 @@ def _abstract_params(config):
 def test_fingerprint_resumes_across_compute_only_settings_and_refuses_other_models(tmp_path):
     """bf16 and fused attention (same parameters) resume a workdir; a different width does not."""
     from unimate_jax.config_loading import load_config
-    from unimate_jax.train.checkpoint import Checkpointer, ForeignCheckpointError, fingerprint
+    from unimate_jax.model.fingerprint import fingerprint
+    from unimate_jax.train.checkpoint import Checkpointer, ForeignCheckpointError
 
     base = load_config("configs/tiny.py")
     ck = Checkpointer(tmp_path, async_save=False)
@@ -303,7 +304,8 @@ def test_fingerprint_of_the_older_format_still_resumes(tmp_path):
     and are still refused for another model."""
     from unimate_jax.config_loading import load_config
     from unimate_jax.fileio import json_hash
-    from unimate_jax.train.checkpoint import Checkpointer, ForeignCheckpointError, fingerprint
+    from unimate_jax.model.fingerprint import fingerprint
+    from unimate_jax.train.checkpoint import Checkpointer, ForeignCheckpointError
 
     config = load_config("configs/tiny.py")
     new = fingerprint(config.model, _abstract_params(config))

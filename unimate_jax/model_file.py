@@ -7,7 +7,7 @@ pickle: `np.load(allow_pickle=False)`), so a pip-installed package animates with
 Layout of the npz:
   `params/<a>/<b>/...`  float32 arrays, one per leaf of the Flax param tree (EMA weights);
   `meta`                uint8 bytes of a JSON object: format, config (the full ConfigDict),
-                        stats (`motion.FeatureStats.to_dict()`), fingerprint (`train.checkpoint.fingerprint`:
+                        stats (`motion.FeatureStats.to_dict()`), fingerprint (`model.fingerprint.fingerprint`:
                         the param-tree hash and the shape-config hash), step, source.
 """
 from __future__ import annotations
@@ -138,7 +138,7 @@ def check_fingerprint(config, params, fingerprint: dict, source: str) -> None:
     import flax.linen as nn
     import jax
 
-    from unimate_jax.train.checkpoint import fingerprint as make_fingerprint
+    from unimate_jax.model.fingerprint import fingerprint as make_fingerprint
     from unimate_jax.train.task import model_and_loss
 
     _, init_params, _ = model_and_loss(config)
@@ -166,7 +166,8 @@ def from_workdir(workdir, config=None, step: int | None = None) -> ModelFile:
 
     from unimate_jax.motion import FeatureStats
     from unimate_jax.train import loop
-    from unimate_jax.train.checkpoint import Checkpointer, fingerprint
+    from unimate_jax.model.fingerprint import fingerprint
+    from unimate_jax.train.checkpoint import Checkpointer
 
     workdir = pathlib.Path(workdir)
     if not (workdir / "checkpoints").is_dir():

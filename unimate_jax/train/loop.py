@@ -153,7 +153,8 @@ def train_and_evaluate(config, workdir, *, batches: Iterator | None = None, stat
 
     if config.train.get("compilation_cache", True):
         task.enable_compilation_cache(config)
-    from unimate_jax.train.checkpoint import Checkpointer, fingerprint
+    from unimate_jax.model.fingerprint import fingerprint
+    from unimate_jax.train.checkpoint import Checkpointer
     from unimate_jax.train.metrics import MetricsWriter
 
     workdir = pathlib.Path(workdir)
