@@ -2,7 +2,8 @@
 """Sampling speed against this machine's limit, in one run (issue: sampling speed).
 
 Prints, for one config and one rig size (real joints padded to the config's joint bucket):
-  - the dense f32 matmul rate (the reference every FLOP/s figure is a fraction of);
+  - the dense matmul rate of the model's compute dtype (the reference every FLOP/s figure is a
+    fraction of; for `:bf16`, bf16 operands with f32 output, and the f32 rate as well);
   - the forward at each batch (default 1, 2 and 16): wall time, XLA-counted FLOPs, FLOP/s;
   - a CFG clip's time at batch 1 and 16 (the CFG forward runs at 2B): the jitted Euler scan is
     timed at `--scan-steps` steps and extrapolated linearly to `--steps` (said in the output);
@@ -16,6 +17,7 @@ Prints, for one config and one rig size (real joints padded to the config's join
 
   python benchmarks/bench_sampling.py                                   # default model, 41 joints
   python benchmarks/bench_sampling.py --config configs/paper.py --batches 1,2 --clip-batches 1
+  python benchmarks/bench_sampling.py --config configs/paper.py:bf16 --batches 1,2 --clip-batches 1
 """
 from __future__ import annotations
 
@@ -147,14 +149,19 @@ def main(argv=None):
     args = p.parse_args(argv)
 
     print(f"device: {jax.devices()[0].device_kind} ({jax.default_backend()}), jax {jax.__version__}")
-    mm = matmul_flops_per_s()
-    best = max(mm.values())
-    print("dense f32 matmul: " + ", ".join(f"n={n}: {v / 1e9:.1f} GFLOP/s" for n, v in mm.items()), flush=True)
     config, model, params, bucket = _setup(args.config, args.joints)
+    # The reference rate is the matmul of the model's compute dtype (bf16 operands, f32 output
+    # for the bf16 variant); the f32 rate is printed too, to compare runs across dtypes.
+    dtypes = dict.fromkeys(["float32", str(config.model.dtype)])
+    for dtype in dtypes:
+        mm = matmul_flops_per_s(dtype=dtype)
+        dtypes[dtype] = best = max(mm.values())
+        print(f"dense {dtype} matmul: " + ", ".join(f"n={n}: {v / 1e9:.1f} GFLOP/s" for n, v in mm.items()),
+              flush=True)
     n_params = sum(int(np.prod(x.shape)) for x in jax.tree.leaves(params))
     print(f"\n{args.config}: {n_params / 1e6:.2f} M params, T={args.frames} (+1 skeleton slot), "
           f"J={args.joints} real joints in the {bucket}-joint bucket")
-    res = dict(matmul_flops_per_s=best, config=args.config, joints=args.joints, bucket=bucket,
+    res = dict(matmul_flops_per_s=best, matmul_by_dtype=dtypes, config=args.config, joints=args.joints, bucket=bucket,
                frames=args.frames, forward=[], clip=[])
     fwd_by_batch = {}
     for b in sorted({int(x) for x in args.batches.split(",")} | {2 * int(c) for c in args.clip_batches.split(",")}):

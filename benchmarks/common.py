@@ -17,15 +17,19 @@ def median_time(fn, repeats: int) -> float:
     return statistics.median(times)
 
 
-def matmul_flops_per_s(sizes=(512, 1024, 2048), repeats: int = 5) -> dict:
-    """Dense f32 matmul throughput (FLOP/s) of a jitted square matmul, per size."""
+def matmul_flops_per_s(sizes=(512, 1024, 2048), repeats: int = 5, dtype: str = "float32") -> dict:
+    """Dense matmul throughput (FLOP/s) of a jitted square matmul, per size.
+
+    dtype "bfloat16": bf16 operands with float32 accumulation and output, the dot the model's
+    bf16 variant runs (on CPUs with AMX it is several times the f32 rate).
+    """
     import jax
     import jax.numpy as jnp
 
     out = {}
     for n in sizes:
-        a = jax.random.normal(jax.random.key(0), (n, n), jnp.float32)
-        f = jax.jit(lambda x: x @ x)
+        a = jax.random.normal(jax.random.key(0), (n, n), jnp.float32).astype(dtype)
+        f = jax.jit(lambda x: jnp.dot(x, x, preferred_element_type=jnp.float32))
         jax.block_until_ready(f(a))
         out[n] = 2.0 * n ** 3 / median_time(lambda: f(a), repeats)
     return out

@@ -295,7 +295,21 @@ def test_fused_and_bf16_models_match_reference(cfg, apply, params):
     bf16 = TADiT(load_tiny("bf16").model)
     out = run(fast_jit(bf16.apply), params, inp)
     assert out.dtype == np.float32
-    assert np.abs(out - ref).max() < 0.1 * np.abs(ref).max()
+    assert np.abs(out - ref).max() < 0.05 * np.abs(ref).max()
+
+
+def test_bf16_dense_is_a_bf16_dot_with_float32_output():
+    """The form oneDNN runs on AMX (and GPUs run as mixed precision); a bf16-output dot is the
+    slow path on CPU (benchmarks/bench_sampling.py: the paper config's forward 2.2x faster)."""
+    from unimate_jax.model.layers import dense
+
+    layer = dense(16, ("embed", "mlp"), name="d", dtype=jnp.bfloat16)
+    x = jnp.ones((4, 8), jnp.float32)
+    variables = layer.init(jax.random.key(0), x)
+    hlo = jax.jit(layer.apply).lower(variables, x).as_text()
+    dots = [line for line in hlo.splitlines() if "dot_general" in line]
+    assert len(dots) == 1 and "bf16" in dots[0].split("dot_general")[1] and "-> tensor<4x16xf32>" in dots[0]
+    assert layer.apply(variables, x).dtype == jnp.bfloat16
 
 
 def test_return_attention_sows_maps(cfg, model, params):

@@ -39,8 +39,11 @@ class Dense(nn.Module):
             in_axis=tuple(range(n_in)), out_axis=tuple(range(n_in, n_in + len(feats)))))
         kernel = self.param("kernel", nn.with_logical_partitioning(kinit, tuple(self.axes)),
                             in_shape + feats, jnp.float32)
+        # f32 accumulation and output: on CPUs with AMX this bf16 x bf16 -> f32 dot is the fast
+        # oneDNN path (a bf16 output is not), and it is the usual mixed precision on GPUs.
         y = jax.lax.dot_general(x.astype(self.dtype), kernel.astype(self.dtype),
-                                ((contract, tuple(range(n_in))), ((), ())))
+                                ((contract, tuple(range(n_in))), ((), ())),
+                                preferred_element_type=jnp.float32).astype(self.dtype)
         if self.use_bias:
             bias = self.param("bias", nn.with_logical_partitioning(
                 nn.initializers.zeros_init(), tuple(self.axes[n_in:])), feats, jnp.float32)
