@@ -103,6 +103,18 @@ def test_same_seed_same_clip_and_batching_does_not_change_a_clip(animator):
     assert batch[0].num_joints == 4
 
 
+def test_bfloat16_precision_samples_nearly_the_same_clip(animator, tiny_model):
+    bf16 = Animator.load(tiny_model, precision="bfloat16")
+    assert bf16.config.model.dtype == "bfloat16" and animator.config.model.dtype == "float32"
+    a = animator.animate(CHICKEN, "walks forward", seed=5, steps=3)[0]
+    b = bf16.animate(CHICKEN, "walks forward", seed=5, steps=3)[0]
+    assert b.rotations.dtype == a.rotations.dtype and np.isfinite(b.rotations).all()
+    diff = np.abs(b.rotations - a.rotations)
+    assert 0 < diff.max() < 0.1 and diff.mean() < 0.01  # bf16 rounding, not another clip
+    with pytest.raises(AnimateError, match="precision 'fp8'"):
+        Animator.load(tiny_model, precision="fp8")
+
+
 def test_decode_inverts_the_training_canonicalisation(animator):
     """Features of a real clip, normalised as the loader does, come back as that clip."""
     from unimate_jax import kinematics, motion

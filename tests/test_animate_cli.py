@@ -81,6 +81,16 @@ def test_same_inputs_give_byte_identical_files(capsys, tiny_model, tmp_path):
     assert (tmp_path / "a.glb").read_bytes() == (tmp_path / "b.glb").read_bytes()
 
 
+def test_precision_flag(capsys, tiny_model, tmp_path):
+    out = tmp_path / "bf16.bvh"
+    rc, stdout, err = animate(capsys, tiny_model, CHICKEN_BVH, out, "--precision", "bfloat16")
+    assert rc == 0, err
+    assert "bfloat16)" in next(line for line in stdout.splitlines() if line.startswith("checkpoint:"))
+    assert io.load_bvh(out).num_frames == 8 and moves(io.load_bvh(out))
+    rc, _, err = animate(capsys, tiny_model, CHICKEN_BVH, tmp_path / "x.bvh", "--precision", "fp8")
+    assert rc == 2 and err.count("error:") == 1 and "--precision" in err and not (tmp_path / "x.bvh").exists()
+
+
 def test_preview_is_written(capsys, tiny_model, tmp_path):
     rc, stdout, err = animate(capsys, tiny_model, DEMO_GLB, tmp_path / "p.glb",
                               "--preview", tmp_path / "p.gif")

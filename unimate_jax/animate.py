@@ -37,6 +37,11 @@ import numpy as np
 
 from unimate_jax.errors import UnimateError
 
+# Compute dtypes of the sampler (`model.dtype`): bfloat16 runs the matmuls with bf16 operands and
+# float32 accumulation (several times faster on CPUs with AMX and on GPUs; outputs differ at the
+# bf16 rounding level, docs/performance.md).
+PRECISIONS = ("float32", "bfloat16")
+
 
 class AnimateError(UnimateError, ValueError):
     """A request the model cannot serve: bad prompt, too many joints, impossible frame count."""
@@ -156,6 +161,7 @@ class Animator:
       ground_clamp: raise the root where a joint would go below the rest floor
         (`post.clamp_to_ground`; on by default).
       foot_lock: lock planted feet of every decoded clip (`post.foot_lock`; off by default).
+      precision: the compute dtype, one of PRECISIONS (None: the model file's, float32).
       last_foot_lock: one `post.FootLockReport` per clip of the last `generate` (request
         order; a chain's report per sample pools its segments); empty with foot_lock off.
       timings: seconds per stage of the last call (rig, text, compile, sample, decode, and
@@ -163,7 +169,9 @@ class Animator:
     """
 
     def __init__(self, model_file, *, compilation_cache: bool = True, root_trajectory=None,
-                 ground_clamp: bool = True, foot_lock: bool = False):
+                 ground_clamp: bool = True, foot_lock: bool = False, precision: str | None = None):
+        import copy
+
         import jax
 
         from unimate_jax.model.tadit import TADiT
@@ -175,6 +183,11 @@ class Animator:
             enable_compilation_cache(model_file.config, min_compile_time_s=0.2)
         self.model_file = model_file
         self.config = model_file.config
+        if precision is not None:  # the compute dtype only; params stay float32
+            if precision not in PRECISIONS:
+                raise AnimateError(f"precision {precision!r}; expected one of {', '.join(PRECISIONS)}")
+            self.config = copy.deepcopy(model_file.config)
+            self.config.model.dtype = precision
         self.stats = model_file.stats
         self.model = TADiT(self.config.model)
         self.params = jax.device_put(model_file.params)

@@ -82,16 +82,20 @@ def _common_args(p: argparse.ArgumentParser) -> None:
                    help="pin planted feet (contact joints from the joint names, DLS IK over up to "
                         "three parents; held keyframes and joints are left exact) and print skate "
                         "before -> after per clip")
+    p.add_argument("--precision", choices=("float32", "bfloat16"),
+                   help="compute dtype of the sampler (default: the model's, float32); bfloat16 "
+                        "runs the matmuls in bf16 with float32 accumulation: faster for large "
+                        "models on CPUs with AMX and on GPUs, outputs differ at bf16 rounding")
 
 
-def _load_animator(checkpoint, foot_lock: bool = False):
+def _load_animator(args):
     t0 = time.perf_counter()
     import jax  # noqa: F401  (timed here: the largest import)
 
     from unimate_jax.animate import Animator
 
     t1 = time.perf_counter()
-    animator = Animator.load(checkpoint, foot_lock=foot_lock)
+    animator = Animator.load(args.checkpoint, foot_lock=args.foot_lock, precision=args.precision)
     return animator, t1 - t0, time.perf_counter() - t1
 
 
@@ -168,7 +172,7 @@ def animate_main(argv=None) -> int:
     asset, source_file = io.load_source(src)
     keyframes = applications_cli.prepare_keyframes(args, asset) if args.keyframes_from else None
     timings["load asset"] = time.perf_counter() - t0
-    animator, timings["imports"], timings["checkpoint"] = _load_animator(args.checkpoint, args.foot_lock)
+    animator, timings["imports"], timings["checkpoint"] = _load_animator(args)
     mf = animator.model_file
     t1 = time.perf_counter()
     rig = animator.prepare(asset)  # names, facing pair, canonical rig, descriptors, name embeddings
@@ -180,7 +184,8 @@ def animate_main(argv=None) -> int:
     print(f"asset: {src} ({skel.num_joints} joints, joint bucket {rig.bucket}, "
           f"{len(asset.vertices)} vertices)")
     print(f"facing pair: {pair}")
-    print(f"checkpoint: {mf.source} (step {mf.step}, {mf.param_count:,} params)")
+    print(f"checkpoint: {mf.source} (step {mf.step}, {mf.param_count:,} params, "
+          f"{animator.config.model.dtype})")
     if args.chain or keyframes:
         clips = applications_cli.animate_clips(animator, rig, args, keyframes)
     else:
@@ -270,7 +275,7 @@ def sample_main(argv=None) -> int:
     from unimate_jax import io
     from unimate_jax.animate import Request
 
-    animator, _, _ = _load_animator(args.checkpoint, args.foot_lock)
+    animator, _, _ = _load_animator(args)
     for pr in todo:  # every frame count is checked before the first clip is sampled
         animator.check_frames(pr["frames"])
     assets, rigs = {}, {}

@@ -246,7 +246,7 @@ def inbetween_main(argv=None) -> int:
             raise CommandError(f"--at {bad[0]} is outside {args.source} ({source.num_frames} "
                                f"frames at 30 fps: 0..{source.num_frames - 1})")
     timings["load"] = time.perf_counter() - t0
-    animator, timings["imports"], timings["checkpoint"] = _load_animator(args.checkpoint, args.foot_lock)
+    animator, timings["imports"], timings["checkpoint"] = _load_animator(args)
     animator.check_frames(at[-1] - at[0] + 1)
     t1 = time.perf_counter()
     rig = animator.prepare(asset)
@@ -307,7 +307,7 @@ def edit_main(argv=None) -> int:
                            f"{motion.num_frames} frames of {args.motion}")
     chosen = joint_groups.resolve_joints(asset.skeleton, args.joints)
     timings["load"] = time.perf_counter() - t0
-    animator, timings["imports"], timings["checkpoint"] = _load_animator(args.checkpoint, args.foot_lock)
+    animator, timings["imports"], timings["checkpoint"] = _load_animator(args)
     animator.check_frames(frames)
     t1 = time.perf_counter()
     rig = animator.prepare(asset)
@@ -375,7 +375,7 @@ def transfer_main(argv=None) -> int:
     if motion_path is not None and preview is not None:
         source_clip = apps.load_motion(motion_path, None, "motion")
     timings["load"] = time.perf_counter() - t0
-    animator, timings["imports"], timings["checkpoint"] = _load_animator(args.checkpoint, args.foot_lock)
+    animator, timings["imports"], timings["checkpoint"] = _load_animator(args)
     frames = animator.check_frames(args.frames)
     t1 = time.perf_counter()
     rigs = [animator.prepare(asset) for asset, _ in loaded]
