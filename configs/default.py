@@ -8,7 +8,7 @@ the Blender `.L/.R` naming style.
 
 Train it (the command that made the shipped checkpoint; see docs/animate.md):
     unimate train --config configs/default.py --workdir runs/default
-    unimate export --workdir runs/default --out unimate_jax/assets/default_model.npz
+    unimate export --workdir runs/default --config configs/default.py --out unimate_jax/assets/default_model.npz
 
 Variants: those of configs/paper.py (no_graph_bias, no_spec_rope, no_topo, ..., frames=N).
 """

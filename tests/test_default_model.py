@@ -64,6 +64,6 @@ def test_held_out_naming_styles_on_seen_families(default_animator):
     rigs = held_out_rigs(families=(), styles=("blender", "unnamed"))
     for s in summarize(control_table(default_animator, rigs, samples=1)):
         assert s["finite"] and s["bone_error"] < 1e-6, s
-        # Measured (docs/animate.md): walking moves 0.2-0.9 body heights, standing < 1/5 of it.
-        assert s["walk_travel"] >= 0.15 and s["stand_travel"] < 0.5 * s["walk_travel"], s
+        # Measured (docs/animate.md): walking moves 0.76-1.3 body heights, standing < 1/10 of it.
+        assert s["walk_travel"] >= 0.3 and s["stand_travel"] < 0.5 * s["walk_travel"], s
         assert s["jump_lift"] > s["stand_lift"] and s["penetration"] < 0.02, s
