@@ -155,9 +155,10 @@ def main(argv=None):
     dtypes = dict.fromkeys(["float32", str(config.model.dtype)])
     for dtype in dtypes:
         mm = matmul_flops_per_s(dtype=dtype)
-        dtypes[dtype] = best = max(mm.values())
+        dtypes[dtype] = max(mm.values())
         print(f"dense {dtype} matmul: " + ", ".join(f"n={n}: {v / 1e9:.1f} GFLOP/s" for n, v in mm.items()),
               flush=True)
+    best = dtypes[str(config.model.dtype)]
     n_params = sum(int(np.prod(x.shape)) for x in jax.tree.leaves(params))
     print(f"\n{args.config}: {n_params / 1e6:.2f} M params, T={args.frames} (+1 skeleton slot), "
           f"J={args.joints} real joints in the {bucket}-joint bucket")

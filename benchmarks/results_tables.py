@@ -23,11 +23,12 @@ import pathlib
 import sys
 
 EVAL_SPEC = "zoo_heldout:motions=walk+stand_still+jump"  # 9 rigs, 19 prompts; the CPU-scale split
-COLUMNS = (  # (header, report key in `overall`, scale, format)
-    ("FID", "fid", 1, ".2f"), ("Div", "diversity", 1, ".3f"), ("Skate", "skate", 1, ".3f"),
-    ("Slide (1e-2)", "slide", 100, ".2f"), ("Top-1", "text_top1", 1, ".2f"), ("R@1", "r_precision_1", 1, ".2f"),
-    ("travel", "travel", 1, ".2f"), ("artic", "articulation", 1, ".1f"), ("penetr", "penetration", 1, ".3f"),
+COLUMNS = (  # (report key in `overall`, header, scale, format), as `eval.protocol.COLUMNS`
+    ("fid", "FID", 1, ".2f"), ("diversity", "Div", 1, ".3f"), ("skate", "Skate", 1, ".3f"),
+    ("slide", "Slide (1e-2)", 100, ".2f"), ("text_top1", "Top-1", 1, ".2f"), ("r_precision_1", "R@1", 1, ".2f"),
+    ("travel", "travel", 1, ".2f"), ("articulation", "artic", 1, ".1f"), ("penetration", "penetr", 1, ".3f"),
 )
+PER_MORPHOLOGY = (("fid", "FID", 1, ".2f"), ("text_top1", "Top-1", 1, ".2f"), ("skate", "Skate", 1, ".3f"))
 
 
 def _run(argv: list[str]) -> None:
@@ -69,41 +70,27 @@ def evaluate_command(checkpoint: str, out: pathlib.Path, *, spec: str, samples: 
     return argv
 
 
-def _cells(overall: dict) -> list[str]:
-    cells = []
-    for _, key, scale, fmt in COLUMNS:
-        v = overall.get(key)
-        cells.append("-" if v is None else format(v * scale, fmt))
-    return cells
-
-
 def models_table(reports: dict[str, dict]) -> str:
     """Markdown: one row per model (overall figures), then one row per morphology (group) with
     each model's FID, Top-1 and Skate."""
-    head = ["model"] + [h for h, *_ in COLUMNS]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    lines += ["| " + " | ".join([name] + _cells(r["overall"])) + " |" for name, r in reports.items()]
-    groups = list(dict.fromkeys(g for r in reports.values() for g in r["groups"]))
-    per = [("FID", "fid", ".2f"), ("Top-1", "text_top1", ".2f"), ("Skate", "skate", ".3f")]
-    head = ["morphology"] + [f"{name} {h}" for name in reports for h, _, _ in per]
-    lines += ["", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for g in groups:
-        cells = []
-        for r in reports.values():
-            m = r["groups"].get(g, {})
-            cells += ["-" if m.get(k) is None else format(m[k], f) for _, k, f in per]
-        lines.append("| " + " | ".join([g] + cells) + " |")
-    return "\n".join(lines)
+    from unimate_jax.eval.protocol import markdown_table
+
+    lines = markdown_table([(name, r["overall"]) for name, r in reports.items()], "model", COLUMNS)
+    groups = dict.fromkeys(g for r in reports.values() for g in r["groups"])
+    columns = [(f"{name}/{k}", f"{name} {h}", s, f) for name in reports for k, h, s, f in PER_MORPHOLOGY]
+    rows = [(g, {f"{name}/{k}": r["groups"].get(g, {}).get(k) for name, r in reports.items()
+                 for k, *_ in PER_MORPHOLOGY}) for g in groups]
+    return "\n".join(lines + [""] + markdown_table(rows, "morphology", columns))
 
 
 def sampler_table(reports: dict[tuple[int, float], dict]) -> str:
     """Markdown: one row per (steps, cfg) with the overall metrics and the seconds per clip."""
-    head = ["steps", "CFG"] + [h for h, *_ in COLUMNS] + ["s/clip"]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for (steps, cfg), r in sorted(reports.items()):
-        per_clip = r["seconds"]["generate"] / max(r["clips"], 1)
-        lines.append("| " + " | ".join([str(steps), f"{cfg:g}"] + _cells(r["overall"]) + [f"{per_clip:.2f}"]) + " |")
-    return "\n".join(lines)
+    from unimate_jax.eval.protocol import markdown_table
+
+    columns = [("cfg", "CFG", 1, "g"), *COLUMNS, ("per_clip", "s/clip", 1, ".2f")]
+    rows = [(str(steps), {**r["overall"], "cfg": cfg, "per_clip": r["seconds"]["generate"] / max(r["clips"], 1)})
+            for (steps, cfg), r in sorted(reports.items())]
+    return "\n".join(markdown_table(rows, "steps", columns))
 
 
 def _report(out: pathlib.Path) -> dict:

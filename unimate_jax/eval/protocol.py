@@ -631,7 +631,8 @@ COLUMNS = (  # (key, header, scale, format)
 )
 
 
-def _cell(value, scale, fmt) -> str:
+def format_cell(value, scale, fmt) -> str:
+    """One table cell: `value * scale` in `fmt`, "-" for a missing or non-finite value."""
     if value is None or (isinstance(value, float) and not math.isfinite(value)):
         return "-"
     return format(value * scale if scale != 1 else value, fmt)
@@ -647,10 +648,10 @@ def format_table(report: dict) -> str:
     """The plain-text table printed to stdout (one row per group, then overall)."""
     rows = [["group"] + [h for _, h, _, _ in COLUMNS]]
     for name, m in _rows(report):
-        rows.append([name] + [_cell(m.get(k), s, f) for k, _, s, f in COLUMNS])
+        rows.append([name] + [format_cell(m.get(k), s, f) for k, _, s, f in COLUMNS])
     ref = report.get("reference") or {}
     if ref.get("clips"):
-        rows.append(["reference"] + [_cell(ref.get(k), s, f) if k in ref else "" for k, _, s, f in COLUMNS])
+        rows.append(["reference"] + [format_cell(ref.get(k), s, f) if k in ref else "" for k, _, s, f in COLUMNS])
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
     lines = [f"{report['split']} ({report['prompts']} prompts x {report['samples']} samples = "
              f"{report['clips']} clips, {report['frames']} frames; checkpoint {report['checkpoint']})"]
@@ -661,17 +662,19 @@ def format_table(report: dict) -> str:
     return "\n".join(lines)
 
 
+def markdown_table(rows, first: str, columns) -> list[str]:
+    """Markdown lines of a table: one row per (name, metrics dict), columns as in COLUMNS."""
+    head = [first] + [h for _, h, _, _ in columns]
+    out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for name, m in rows:
+        out.append("| " + " | ".join([name] + [format_cell(m.get(k), s, f) for k, _, s, f in columns]) + " |")
+    return out
+
+
 def format_markdown(report: dict) -> str:
     """The report as Markdown: groups, skeletons, the reference, the setup."""
     cols = list(COLUMNS)
     cols.insert(3, ("fid_raw", "FID raw", 1, ".1f"))
-
-    def table(rows, first, columns):
-        head = [first] + [h for _, h, _, _ in columns]
-        out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-        for name, m in rows:
-            out.append("| " + " | ".join([name] + [_cell(m.get(k), s, f) for k, _, s, f in columns]) + " |")
-        return out
 
     steps = report["steps"] or "model default"
     cfg = report["cfg"] if report["cfg"] is not None else "model default"
@@ -685,20 +688,20 @@ def format_markdown(report: dict) -> str:
              "with contact joints (Slide in 10^-2 rest root heights); Top-1 / Top-3 / R@1: the zoo "
              "action judge against each prompt's action (R@1: among the split's actions); travel / lift "
              "in body heights, articulation in degrees per frame, penetration: the worst, body heights.", ""]
-    lines += table(_rows(report), "group", cols)
+    lines += markdown_table(_rows(report), "group", cols)
     lines += ["", "## Per skeleton", ""]
     skel_cols = [("joints", "joints", 1, "d")] + cols[1:]
-    lines += table(list(report["skeletons"].items()), "skeleton", skel_cols)
+    lines += markdown_table(list(report["skeletons"].items()), "skeleton", skel_cols)
     ref = report.get("reference") or {}
     if ref.get("clips"):
         keep = [c for c in cols if c[0] in ref]
         lines += ["", f"## Reference clips ({ref['clips']})", "",
                   "The same metrics on the reference clips themselves (the ceiling for Skate, Slide, "
                   "the judge and the control figures):", ""]
-        lines += table([("reference", ref)], "", keep)
+        lines += markdown_table([("reference", ref)], "", keep)
     t = report.get("text_model", {})
-    lines += ["", f"Text judge: {t.get('path')} (zoo test top-1 {_cell(t.get('zoo_test_top1'), 1, '.3f')}, "
-              f"shuffled labels {_cell(t.get('zoo_shuffled_top1'), 1, '.3f')}); "
+    lines += ["", f"Text judge: {t.get('path')} (zoo test top-1 {format_cell(t.get('zoo_test_top1'), 1, '.3f')}, "
+              f"shuffled labels {format_cell(t.get('zoo_shuffled_top1'), 1, '.3f')}); "
               f"{report['overall'].get('text_unmapped', 0)} clip(s) with prompts of no known action "
               "(not scored)."]
     if report.get("notes"):
