@@ -221,3 +221,23 @@ def test_diversity_of_identical_and_of_known_samples():
         diversity(base[None])
     with pytest.raises(DiversityError):
         diversity(np.stack([base, np.full_like(base, np.nan)]))
+
+
+# ------------------------------------------------------------------------------ control figures
+def test_body_height_is_the_vertical_extent_floored_for_flat_rigs():
+    from unimate_jax.animation import Animation
+    from unimate_jax.eval.control import BODY_HEIGHT_FLOOR, body_height, control_figures
+    from unimate_jax.skeleton import Skeleton
+
+    standing, _ = Skeleton.from_parents([-1, 0, 1], [[0, 0, 0], [0, 2.0, 0], [1.0, 0, 0]], ["Hips", "Spine", "Arm"])
+    assert body_height(standing) == pytest.approx(2.0)  # taller than the floor: the vertical extent
+    flat, _ = Skeleton.from_parents([-1, 0, 1, 2], [[0, 0, 0], [1.0, 0, 0], [1.0, 0, 0], [1.0, 0, 0]],
+                                 ["Head", "Spine", "Spine1", "Tail"])
+    assert body_height(flat) == pytest.approx(BODY_HEIGHT_FLOOR * 3.0)  # lying flat: 0.1 of its length
+    t = 5
+    rot = np.zeros((t, 4, 4))
+    rot[..., 0] = 1.0
+    root = np.zeros((t, 3))
+    root[:, 0] = np.linspace(0.0, 0.6, t)  # crawls 0.6 = two body heights of 0.3
+    fig = control_figures(Animation(flat, rot, root, 30.0))
+    assert fig.travel == pytest.approx(2.0) and fig.lift == 0.0

@@ -159,8 +159,9 @@ def _results_tables():
 
 def test_results_tables_commands_and_rows(tiny_eval, tmp_path):
     rt = _results_tables()
-    assert rt.parse_variants("default=runs/x, no_topo", tmp_path) == [
-        ("default", Path("runs/x")), ("no_topo", tmp_path / "no_topo")]
+    assert rt.parse_variants("default=runs/x, no_topo,shipped=default", tmp_path) == [
+        ("default", "runs/x"), ("no_topo", str(tmp_path / "no_topo")), ("shipped", "default")]
+    assert rt.is_model_file("default") and rt.is_model_file("m/model.npz") and not rt.is_model_file("runs/x")
     assert rt.train_command("configs/default.py", "default", Path("w")) == [
         "train", "--config", "configs/default.py", "--workdir", "w"]
     assert rt.train_command("configs/tiny.py", "no_topo", Path("w"), "train_steps=2")[2] == \
@@ -197,6 +198,16 @@ def test_results_tables_sampler_end_to_end(tiny_model, tmp_path, capsys):
     a, b = (tmp_path / "s" / "steps2_cfg1" / "clips"), (tmp_path / "s" / "steps2_cfg3" / "clips")
     assert sorted(p.name for p in a.iterdir()) == sorted(p.name for p in b.iterdir())
     assert any(p.read_bytes() != (b / p.name).read_bytes() for p in a.iterdir())
+
+
+def test_results_tables_models_evaluates_a_model_file_without_training(tiny_model, tmp_path, capsys):
+    rt = _results_tables()
+    assert rt.main(["models", "--variants", f"shipped={tiny_model}", "--runs", str(tmp_path), "--eval",
+                    "zoo_heldout:tiny", "--steps", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "$ unimate train" not in out and f"--checkpoint {tiny_model}" in out
+    assert (tmp_path / "shipped" / "eval_zoo-heldout-tiny" / "report.json").is_file()
+    assert any(line.startswith("| shipped |") for line in out.splitlines())
 
 
 @pytest.mark.slow

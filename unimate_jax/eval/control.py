@@ -1,6 +1,7 @@
 """Text-control figures of one clip: does it do what the prompt asked, and is it physically sane.
 
-All lengths are in body heights (the rest pose's vertical extent), so rigs of any size and unit
+All lengths are in body heights (the rest pose's vertical extent, floored at a tenth of its
+largest extent so a flat rig such as a snake does not divide by ~0), so rigs of any size and unit
 compare. y is up (the canonical frame; the zoo and glTF are y-up).
 
 - `travel`: horizontal distance of the root from the first to the last frame;
@@ -30,10 +31,17 @@ class ControlFigures:
         return dataclasses.asdict(self)
 
 
+BODY_HEIGHT_FLOOR = 0.1  # fraction of the largest rest extent; only flat rigs (snakes) reach it
+
+
 def body_height(skeleton) -> float:
-    """Vertical extent of the rest pose (at least a tiny positive number)."""
-    y = skeleton.rest_positions[:, 1]
-    return max(float(y.max() - y.min()), 1e-9)
+    """Vertical extent of the rest pose, at least BODY_HEIGHT_FLOOR of its largest extent.
+
+    Every zoo family but the snake stands taller than 0.2 of its length, so the floor changes
+    only rigs that lie flat, whose vertical extent is ~0 and would turn centimetres into 1e9.
+    """
+    extent = np.ptp(skeleton.rest_positions, axis=0)  # (3,)
+    return max(float(extent[1]), BODY_HEIGHT_FLOOR * float(extent.max()), 1e-9)
 
 
 def control_figures(animation) -> ControlFigures:
