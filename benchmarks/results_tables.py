@@ -27,7 +27,8 @@ EVAL_SPEC = "zoo_heldout:motions=walk+stand_still+jump"  # 9 rigs, 19 prompts; t
 COLUMNS = (  # (report key in `overall`, header, scale, format), as `eval.protocol.COLUMNS`
     ("fid", "FID", 1, ".2f"), ("diversity", "Div", 1, ".3f"), ("skate", "Skate", 1, ".3f"),
     ("slide", "Slide (1e-2)", 100, ".2f"), ("text_top1", "Top-1", 1, ".2f"), ("r_precision_1", "R@1", 1, ".2f"),
-    ("travel", "travel", 1, ".2f"), ("articulation", "artic", 1, ".1f"), ("penetration", "penetr", 1, ".3f"),
+    ("travel", "travel", 1, ".2f"), ("articulation", "artic", 1, ".1f"), ("jitter", "jitter", 1, ".2f"),
+    ("penetration", "penetr", 1, ".3f"),
 )
 PER_MORPHOLOGY = (("fid", "FID", 1, ".2f"), ("text_top1", "Top-1", 1, ".2f"), ("skate", "Skate", 1, ".3f"))
 

@@ -115,6 +115,20 @@ def test_bfloat16_precision_samples_nearly_the_same_clip(animator, tiny_model):
         Animator.load(tiny_model, precision="fp8")
 
 
+def test_root_trajectory_defaults_to_fused_and_changes_only_the_root(animator, tiny_model):
+    assert animator.root_trajectory == "fused"
+    by_position = Animator.load(tiny_model, root_trajectory="position", ground_clamp=False)
+    fused = Animator.load(tiny_model, ground_clamp=False)
+    a = by_position.animate(CHICKEN, "walks forward", seed=5, steps=3)[0]
+    b = fused.animate(CHICKEN, "walks forward", seed=5, steps=3)[0]
+    np.testing.assert_array_equal(a.rotations, b.rotations)
+    assert not np.allclose(a.root_positions, b.root_positions)  # the tiny model's root jitters
+    second = lambda r: np.abs(np.diff(r, 2, axis=0)).mean()
+    assert second(b.root_positions) < second(a.root_positions)  # fused: smoother
+    with pytest.raises(AnimateError, match="root trajectory 'spline'"):
+        Animator.load(tiny_model, root_trajectory="spline")
+
+
 def test_decode_inverts_the_training_canonicalisation(animator):
     """Features of a real clip, normalised as the loader does, come back as that clip."""
     from unimate_jax import kinematics, motion

@@ -91,6 +91,17 @@ def test_precision_flag(capsys, tiny_model, tmp_path):
     assert rc == 2 and err.count("error:") == 1 and "--precision" in err and not (tmp_path / "x.bvh").exists()
 
 
+def test_root_trajectory_flag(capsys, tiny_model, tmp_path):
+    paths = {mode: tmp_path / f"{mode}.bvh" for mode in ("position", "fused")}
+    for mode, path in paths.items():
+        rc, _, err = animate(capsys, tiny_model, CHICKEN_BVH, path, "--root-trajectory", mode)
+        assert rc == 0, err
+    a, b = (io.load_bvh(p) for p in paths.values())
+    assert not np.allclose(a.root_positions, b.root_positions)
+    rc, _, err = animate(capsys, tiny_model, CHICKEN_BVH, tmp_path / "x.bvh", "--root-trajectory", "spline")
+    assert rc == 2 and err.count("error:") == 1 and "--root-trajectory" in err
+
+
 def test_preview_is_written(capsys, tiny_model, tmp_path):
     rc, stdout, err = animate(capsys, tiny_model, DEMO_GLB, tmp_path / "p.glb",
                               "--preview", tmp_path / "p.gif")

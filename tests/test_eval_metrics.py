@@ -179,8 +179,9 @@ def test_frechet_distance_of_two_gaussians_is_the_closed_form():
 def test_normalized_fid_is_per_dimension_scale_free_and_aggregates_per_skeleton():
     rng = np.random.default_rng(3)
     gen_a, ref_a = rng.normal(size=(10, 6)), rng.normal(0.5, 1.0, size=(8, 6))
-    scale = np.array([1e-3, 1.0, 1e3, 1.0, 10.0, 0.1])
+    scale = np.array([0.3, 1.0, 1e3, 1.0, 10.0, 0.5])  # dims far above the std floor
     assert fid(gen_a * scale, ref_a * scale) == pytest.approx(fid(gen_a, ref_a), rel=1e-9)
+    assert fid(gen_a * 1e-6, ref_a * 1e-6) == pytest.approx(fid(gen_a, ref_a), rel=1e-9)
     assert frechet_distance(gen_a * scale, ref_a * scale) != pytest.approx(frechet_distance(gen_a, ref_a))
     gen_b, ref_b = rng.normal(size=(7, 9)), rng.normal(size=(6, 9))  # another joint count
     report = per_skeleton_fid({"raptor": gen_a, "crab": gen_b}, {"raptor": ref_a, "crab": ref_b})
@@ -192,6 +193,28 @@ def test_normalized_fid_is_per_dimension_scale_free_and_aggregates_per_skeleton(
         frechet_distance(gen_a, gen_b)  # different skeletons cannot be compared directly
     with pytest.raises(FidError):
         frechet_distance(gen_a[:1], ref_a)
+
+
+def test_normalized_fid_floors_a_near_constant_reference_dimension():
+    # A joint that barely moves in every reference (std of rounding size) while the generated
+    # clips move it: its std is raised to STD_FLOOR x the median std, so it weighs like a
+    # dimension of that std instead of deciding the score alone (1e18 unfloored).
+    from unimate_jax.eval.fid import STD_FLOOR
+
+    rng = np.random.default_rng(6)
+    gen, ref = rng.normal(size=(6, 5)), rng.normal(size=(8, 5))
+    gen[:, 4] = 1.0 + 0.01 * rng.normal(size=6)  # moved by 1 where the reference is still
+    ref[:, 4] = 1e-9 * rng.normal(size=8)
+    d = fid(gen, ref)
+    ref_tighter = ref.copy()
+    ref_tighter[:, 4] *= 1e-3
+    assert fid(gen, ref_tighter) == pytest.approx(d, rel=1e-9)  # capped: below the floor, std does not matter
+    floor = STD_FLOOR * np.median(ref.std(0))
+    mean, std = ref.mean(0), np.maximum(ref.std(0), floor)
+    assert d == pytest.approx(frechet_distance((gen - mean) / std, (ref - mean) / std), rel=1e-9)
+    assert (1.0 / floor) ** 2 < d < 2 * (1.0 / floor) ** 2 + 100  # the mean shift of 1 / floor sigmas
+    still = np.zeros((4, 3))
+    assert fid(still, still) == 0.0  # a reference still in every dimension stays unscaled
 
 
 def test_frechet_distance_survives_singular_covariances():
@@ -241,3 +264,8 @@ def test_body_height_is_the_vertical_extent_floored_for_flat_rigs():
     root[:, 0] = np.linspace(0.0, 0.6, t)  # crawls 0.6 = two body heights of 0.3
     fig = control_figures(Animation(flat, rot, root, 30.0))
     assert fig.travel == pytest.approx(2.0) and fig.lift == 0.0
+    assert fig.jitter == pytest.approx(0.0, abs=1e-9)  # constant velocity: no second difference
+    shaken = root.copy()
+    shaken[:, 2] = 0.003 * (-1.0) ** np.arange(t)  # +-0.01 body heights sideways every frame
+    fig = control_figures(Animation(flat, rot, shaken, 30.0))
+    assert fig.jitter == pytest.approx(100 * 4 * 0.003 / 0.3)  # |second difference| = 4 x 0.003

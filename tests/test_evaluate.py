@@ -15,7 +15,7 @@ from conftest import CHICKEN_BVH
 
 ROOT = Path(__file__).resolve().parents[1]
 METRICS = ("fid", "diversity", "skate", "slide", "text_top1", "text_top3", "r_precision_1",
-           "r_precision_3", "travel", "lift", "articulation", "penetration", "bone_error", "finite")
+           "r_precision_3", "travel", "lift", "articulation", "jitter", "penetration", "bone_error", "finite")
 
 
 def _run(capsys, *argv):

@@ -379,7 +379,7 @@ def test_root_trajectory_modes_agree_on_encoded_clips_and_differ_on_jitter(rando
     anim = random_animation(4, num_joints=6, num_frames=12)
     feats = motion.encode(anim)
     ref = motion.root_trajectory(feats, "position")
-    for mode in ("velocity", "hybrid"):
+    for mode in ("velocity", "hybrid", "fused"):
         np.testing.assert_allclose(motion.root_trajectory(feats, mode), ref, atol=1e-9)
     noisy = feats.copy()
     noisy[1:, 0, 0:3] += 0.5 * np.random.default_rng(0).standard_normal((11, 3))  # jittery positions
@@ -388,5 +388,14 @@ def test_root_trajectory_modes_agree_on_encoded_clips_and_differ_on_jitter(rando
     hybrid = motion.root_trajectory(noisy, "hybrid")
     np.testing.assert_allclose(hybrid[:, [0, 2]], ref[:, [0, 2]], atol=1e-9)
     np.testing.assert_allclose(hybrid[:, 1], noisy[:, 0, 1])
+    # fused: the least-squares path (checked against the dense normal equations), which keeps
+    # the clean shape of the velocities while its mean follows the positions
+    fused = motion.root_trajectory(noisy, "fused")
+    w, t = motion.ROOT_FUSION_WEIGHT, 12
+    d = np.diff(np.eye(t), axis=0)
+    dense = np.linalg.solve(np.eye(t) + w * d.T @ d, noisy[:, 0, 0:3] + w * d.T @ noisy[:-1, 0, 9:12])
+    np.testing.assert_allclose(fused, dense, atol=1e-9)
+    np.testing.assert_allclose(np.diff(fused, axis=0), np.diff(ref, axis=0), atol=0.05)
+    np.testing.assert_allclose(fused.mean(0), noisy[:, 0, 0:3].mean(0), atol=1e-9)
     with pytest.raises(motion.MotionError, match="unknown root trajectory"):
         motion.root_trajectory(feats, "spline")

@@ -157,7 +157,8 @@ class Animator:
 
     Attributes:
       model_file: the `model_file.ModelFile` (EMA params, stats, config).
-      root_trajectory: "position" | "velocity" | "hybrid" (`motion.root_trajectory`).
+      root_trajectory: one of `motion.ROOT_TRAJECTORIES` (`motion.root_trajectory`); default
+        config.sampling.root_trajectory, else "fused".
       ground_clamp: raise the root where a joint would go below the rest floor
         (`post.clamp_to_ground`; on by default).
       foot_lock: lock planted feet of every decoded clip (`post.foot_lock`; off by default).
@@ -174,6 +175,7 @@ class Animator:
 
         import jax
 
+        from unimate_jax import motion
         from unimate_jax.model.tadit import TADiT
         from unimate_jax.sampling import make_sampler
 
@@ -196,7 +198,10 @@ class Animator:
         self._text = None
         self.timings: dict[str, float] = {}
         # How decoding builds the root path (`motion.root_trajectory`); see docs/animate.md.
-        self.root_trajectory = root_trajectory or self.config.sampling.get("root_trajectory", "position")
+        self.root_trajectory = root_trajectory or self.config.sampling.get("root_trajectory", "fused")
+        if self.root_trajectory not in motion.ROOT_TRAJECTORIES:
+            raise AnimateError(f"root trajectory {self.root_trajectory!r}; expected one of "
+                               f"{', '.join(motion.ROOT_TRAJECTORIES)}")
         self.ground_clamp = bool(ground_clamp)  # `post.clamp_to_ground` in the canonical frame
         self.foot_lock = bool(foot_lock)  # `post.foot_lock` in the canonical frame, after the clamp
         self.last_foot_lock: list = []

@@ -86,6 +86,11 @@ def _common_args(p: argparse.ArgumentParser) -> None:
                    help="compute dtype of the sampler (default: the model's, float32); bfloat16 "
                         "runs the matmuls in bf16 with float32 accumulation: faster for large "
                         "models on CPUs with AMX and on GPUs, outputs differ at bf16 rounding")
+    p.add_argument("--root-trajectory", "--root_trajectory", choices=("fused", "position", "velocity", "hybrid"),
+                   help="how the root path is read from the sampled features (default fused: the "
+                        "least-squares path of the position and velocity channels; position: the "
+                        "position channel, jittery on generated clips; velocity: the integrated "
+                        "velocities, which drift; hybrid: x/z integrated, y from the positions)")
 
 
 def _load_animator(args):
@@ -95,7 +100,8 @@ def _load_animator(args):
     from unimate_jax.animate import Animator
 
     t1 = time.perf_counter()
-    animator = Animator.load(args.checkpoint, foot_lock=args.foot_lock, precision=args.precision)
+    animator = Animator.load(args.checkpoint, foot_lock=args.foot_lock, precision=args.precision,
+                             root_trajectory=args.root_trajectory)
     return animator, t1 - t0, time.perf_counter() - t1
 
 

@@ -7,6 +7,10 @@ compare. y is up (the canonical frame; the zoo and glTF are y-up).
 - `travel`: horizontal distance of the root from the first to the last frame;
 - `lift`: the root's highest rise above its first-frame height;
 - `articulation`: mean per-frame joint rotation change in degrees (0 for a frozen pose);
+- `jitter`: mean over frames and joints of |p_{t+1} - 2 p_t + p_{t-1}|, the second difference of
+  the world joint positions at 30 fps, in 10^-2 body heights: smooth motion changes its velocity
+  little from frame to frame (the zoo's scripted clips score about 0.3), frame-to-frame noise
+  scores about 1.7x its own per-frame displacement;
 - `penetration`: how far the lowest joint goes below the rest pose's lowest point (the ground);
 - `bone_error`: the largest relative change of a bone length along the clip;
 - `finite`: no NaN or inf anywhere.
@@ -23,6 +27,7 @@ class ControlFigures:
     travel: float
     lift: float
     articulation: float
+    jitter: float
     penetration: float
     bone_error: float
     finite: bool
@@ -51,7 +56,7 @@ def control_figures(animation) -> ControlFigures:
     skel = animation.skeleton
     finite = bool(np.isfinite(animation.rotations).all() and np.isfinite(animation.root_positions).all())
     if not finite:
-        return ControlFigures(np.nan, np.nan, np.nan, np.nan, np.nan, False)
+        return ControlFigures(np.nan, np.nan, np.nan, np.nan, np.nan, np.nan, False)
     h = body_height(skel)
     pos = kinematics.world_positions(animation)  # (T, J, 3)
     root = animation.root_positions
@@ -63,10 +68,14 @@ def control_figures(animation) -> ControlFigures:
         articulation = float(np.degrees(2 * np.arccos(dots)).mean())
     else:
         articulation = 0.0
+    if pos.shape[0] > 2:
+        jitter = 100.0 * float(np.linalg.norm(pos[2:] - 2.0 * pos[1:-1] + pos[:-2], axis=-1).mean()) / h
+    else:
+        jitter = 0.0
     ground = float(skel.rest_positions[:, 1].min())
     penetration = float(max(ground - pos[..., 1].min(), 0.0)) / h
     rest_len = skel.bone_lengths[1:]
     bones = np.linalg.norm(pos[:, 1:] - pos[:, skel.parents[1:]], axis=-1)
     ok = rest_len > 1e-9
     bone_error = float(np.abs(bones[:, ok] / rest_len[ok] - 1.0).max()) if ok.any() else 0.0
-    return ControlFigures(travel, lift, articulation, penetration, bone_error, True)
+    return ControlFigures(travel, lift, articulation, jitter, penetration, bone_error, True)

@@ -8,8 +8,12 @@ does not outweigh one with few.
 
 Features are z-scored with the reference set's per-dimension mean and std before the distance
 (Bailando's FID_k protocol): raw kinetic features span orders of magnitude between a foot and the
-pelvis, and without it the largest ones decide the score alone. A dimension that is constant in
-the reference (a joint that never moves) is left unscaled instead of being divided by ~0.
+pelvis, and without it the largest ones decide the score alone. The reference std of a dimension
+is floored at STD_FLOOR times the median over dimensions: with a few references per skeleton, a
+joint that barely moves in all of them (a snake's head while it stands still) has a std of
+rounding size, and dividing by it made one dimension worth 1e13 (a drift of 1 mm read as 1e6
+sigmas). The floor caps any dimension's weight at 1 / STD_FLOOR^2 = 100 typical dimensions and
+changes nothing above it. A reference that is constant in every dimension is left unscaled.
 """
 from __future__ import annotations
 
@@ -20,6 +24,9 @@ from typing import Mapping
 import numpy as np
 
 from unimate_jax.errors import UnimateError
+
+
+STD_FLOOR = 0.1  # fraction of the median reference std below which a dimension's std is raised
 
 
 class FidError(UnimateError, ValueError):
@@ -101,7 +108,8 @@ def normalize_features(generated, reference) -> tuple[np.ndarray, np.ndarray]:
     if gen.shape[1] != ref.shape[1]:
         raise FidError(f"feature sizes differ: generated {gen.shape[1]}, reference {ref.shape[1]}")
     mean, std = ref.mean(0), ref.std(0)
-    std = np.where(std > 1e-12 * max(float(np.abs(mean).max()), 1.0), std, 1.0)
+    floor = STD_FLOOR * float(np.median(std))
+    std = np.maximum(std, floor) if floor > 0 else np.where(std > 0, std, 1.0)
     return (gen - mean) / std, (ref - mean) / std
 
 

@@ -440,11 +440,11 @@ def _control_summary(records: Sequence[ClipRecord]) -> dict:
     c = [r.control for r in records]
     fin = [x for x in c if x["finite"]]
     if not fin:
-        return dict(travel=float("nan"), lift=float("nan"), articulation=float("nan"),
-                    penetration=float("nan"), bone_error=float("nan"), finite=0.0 if c else float("nan"))
-    return dict(travel=_nanmean(x["travel"] for x in fin), lift=_nanmean(x["lift"] for x in fin),
-                articulation=_nanmean(x["articulation"] for x in fin),
-                penetration=float(max(x["penetration"] for x in fin)),
+        nan = float("nan")
+        return dict(travel=nan, lift=nan, articulation=nan, jitter=nan, penetration=nan,
+                    bone_error=nan, finite=0.0 if c else nan)
+    mean = {k: _nanmean(x[k] for x in fin) for k in ("travel", "lift", "articulation", "jitter")}
+    return dict(**mean, penetration=float(max(x["penetration"] for x in fin)),
                 bone_error=float(max(x["bone_error"] for x in fin)), finite=len(fin) / len(c))
 
 
@@ -479,7 +479,7 @@ def _by_action(records: Sequence[ClipRecord], classifier) -> dict:
         pred = classifier.predict(np.stack([r.text_features for r in rs]))
         c = _control_summary(rs)
         out[action] = {"clips": len(rs), "travel": c["travel"], "lift": c["lift"],
-                       "articulation": c["articulation"],
+                       "articulation": c["articulation"], "jitter": c["jitter"],
                        "judged": {a: pred.count(a) for a in sorted(set(pred))}}
     return out
 
@@ -549,7 +549,8 @@ def score(split: Split, pairs: Sequence[Pair], paths: Sequence[Path], classifier
     if ref_all:
         ref_metrics = _metrics(ref_all, [], [], [], classifier, None if split.kind == "zoo" else candidates,
                                len(split.rigs))
-        keep = ("skate", "slide", "foot_clips", "travel", "lift", "articulation", "penetration", "bone_error")
+        keep = ("skate", "slide", "foot_clips", "travel", "lift", "articulation", "jitter", "penetration",
+                "bone_error")
         reference.update({k: ref_metrics[k] for k in keep})
         if split.kind == "zoo":  # scripted clips carry their own captions: the judge's ceiling
             reference.update(text_top1=ref_metrics["text_top1"], text_top3=ref_metrics["text_top3"])
@@ -561,7 +562,8 @@ def score(split: Split, pairs: Sequence[Pair], paths: Sequence[Path], classifier
             c = _control_summary(rs)
             prompts.append({"skeleton": rig.name, "prompt": prompt, "action": tc.prompt_action(prompt),
                             "judged": pred, "travel": c["travel"], "lift": c["lift"],
-                            "articulation": c["articulation"], "diversity": div_of[rig.name, pi]})
+                            "articulation": c["articulation"], "jitter": c["jitter"],
+                            "diversity": div_of[rig.name, pi]})
     return {"frames": int(frames), "candidates": candidates, "overall": overall, "groups": groups,
             "skeletons": per_skel, "by_action": _by_action(every, classifier), "per_prompt": prompts,
             "reference": reference, "notes": notes}
@@ -627,7 +629,7 @@ COLUMNS = (  # (key, header, scale, format)
     ("diversity", "Div", 1, ".3f"), ("skate", "Skate", 1, ".3f"), ("slide", "Slide(1e-2L)", 100, ".3f"),
     ("text_top1", "Top-1", 1, ".2f"), ("text_top3", "Top-3", 1, ".2f"), ("r_precision_1", "R@1", 1, ".2f"),
     ("travel", "travel", 1, ".2f"), ("lift", "lift", 1, ".2f"), ("articulation", "artic", 1, ".1f"),
-    ("penetration", "penetr", 1, ".3f"),
+    ("jitter", "jitter", 1, ".2f"), ("penetration", "penetr", 1, ".3f"),
 )
 
 
@@ -687,7 +689,8 @@ def format_markdown(report: dict) -> str:
              "joint distance among a prompt's samples (topology diameters); Skate / Slide: clips of rigs "
              "with contact joints (Slide in 10^-2 rest root heights); Top-1 / Top-3 / R@1: the zoo "
              "action judge against each prompt's action (R@1: among the split's actions); travel / lift "
-             "in body heights, articulation in degrees per frame, penetration: the worst, body heights.", ""]
+             "in body heights, articulation in degrees per frame, jitter: mean second difference of the "
+             "joint positions per frame in 10^-2 body heights, penetration: the worst, body heights.", ""]
     lines += markdown_table(_rows(report), "group", cols)
     lines += ["", "## Per skeleton", ""]
     skel_cols = [("joints", "joints", 1, "d")] + cols[1:]
