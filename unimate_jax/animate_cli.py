@@ -294,8 +294,8 @@ def sample_main(argv=None) -> int:
     bar = tqdm(total=len(todo), unit="clip", desc="sample")
     t0 = time.perf_counter()
     done, noted, locked = 0, set(), []
-    for start in range(0, len(todo), args.batch_size * 4):  # write every few batches
-        part = todo[start:start + args.batch_size * 4]
+    for start in range(0, len(todo), args.batch_size):  # write (and report) every batch
+        part = todo[start:start + args.batch_size]
         reqs = [Request(rigs[pr["asset"]], pr["prompt"], pr["seed"], 0,
                         animator.check_frames(pr["frames"])) for pr in part]
         clips = animator.generate(reqs, steps=args.steps, cfg=args.cfg, batch_size=args.batch_size)

@@ -349,7 +349,7 @@ ROOT_TRAJECTORIES = ("position", "velocity", "hybrid", "fused")
 # "fused": weight of the velocity residuals against the position residuals. Positions then fix
 # only what varies slower than about 2 pi sqrt(100) ~ 60 frames (the drift); velocities shape
 # the rest. Measured on the bundled model (demo fox, CFG 3): the root's frame-to-frame second
-# difference drops 12-60x from "position", and walks do not overshoot as with "velocity".
+# difference drops 16-56x from "position", and walks do not overshoot as with "velocity".
 ROOT_FUSION_WEIGHT = 100.0
 
 

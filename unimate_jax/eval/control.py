@@ -9,8 +9,8 @@ compare. y is up (the canonical frame; the zoo and glTF are y-up).
 - `articulation`: mean per-frame joint rotation change in degrees (0 for a frozen pose);
 - `jitter`: mean over frames and joints of |p_{t+1} - 2 p_t + p_{t-1}|, the second difference of
   the world joint positions at 30 fps, in 10^-2 body heights: smooth motion changes its velocity
-  little from frame to frame (the zoo's scripted clips score about 0.3), frame-to-frame noise
-  scores about 1.7x its own per-frame displacement;
+  little from frame to frame (the zoo's scripted walks score 1.3-1.9, its jumps 0.3-0.9, standing
+  0.01-0.04), frame-to-frame noise about 1.7x its own per-frame displacement;
 - `penetration`: how far the lowest joint goes below the rest pose's lowest point (the ground);
 - `bone_error`: the largest relative change of a bone length along the clip;
 - `finite`: no NaN or inf anywhere.
