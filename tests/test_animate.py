@@ -101,6 +101,14 @@ def test_same_seed_same_clip_and_batching_does_not_change_a_clip(animator):
     np.testing.assert_allclose(batch[2].rotations, alone.rotations, atol=1e-5)
     np.testing.assert_allclose(batch[2].root_positions, alone.root_positions, atol=1e-4)
     assert batch[0].num_joints == 4
+    # Chunks of batch_size 4: five requests run as one chunk of 4 and a last one of 1, padded to
+    # the next power of two (1), not to 4; the clip is the same in every chunking.
+    five = [Request(rig, "walks forward", 5, k, 8) for k in (1, 2, 3, 4)] + [reqs[2]]
+    before = set(animator._compiled)
+    chunked = animator.generate(five, steps=3, batch_size=4)
+    assert {k[0][0] for k in set(animator._compiled) - before} <= {1, 4}
+    assert any(k[0][0] == 1 and k[2] == 3 for k in animator._compiled)
+    np.testing.assert_allclose(chunked[4].rotations, alone.rotations, atol=1e-5)
 
 
 def test_bfloat16_precision_samples_nearly_the_same_clip(animator, tiny_model):

@@ -282,8 +282,9 @@ class Animator:
         """Clips (source-frame `Animation`s, in request order) for `requests`.
 
         Requests are grouped by (joint bucket, frames); each group runs as ONE sampler call of
-        batch `len(group)` (or chunks of `batch_size`, the last one padded by repetition so that
-        every chunk shares one compiled sampler).
+        batch `len(group)`, or in chunks of `batch_size`. A shorter last chunk is padded by
+        repetition to the next power of two (at most `batch_size`): a group of 3 runs at batch 4,
+        not 16, and a bucket compiles at most log2(batch_size) + 1 batch shapes.
         """
         from unimate_jax.data.loader import fit_text
         from unimate_jax.model.batch import build_skeleton_batch
@@ -317,7 +318,8 @@ class Animator:
             size = batch_size or len(members)
             for start in range(0, len(members), size):
                 chunk = members[start:start + size]
-                rows = chunk + [chunk[-1]] * (size - len(chunk))  # pad: one compiled shape
+                padded = min(size, 1 << (len(chunk) - 1).bit_length()) if batch_size else size
+                rows = chunk + [chunk[-1]] * (padded - len(chunk))
                 reqs = [requests[i] for i in rows]
                 skel = build_skeleton_batch([r.rig.descriptors for r in reqs],
                                             [r.rig.name_embeddings for r in reqs], bucket,
