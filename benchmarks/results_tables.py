@@ -95,7 +95,7 @@ def sampler_table(reports: dict[tuple[int, float], dict]) -> str:
     from unimate_jax.eval.protocol import markdown_table
 
     columns = [("cfg", "CFG", 1, "g"), *COLUMNS, ("per_clip", "s/clip", 1, ".2f")]
-    rows = [(str(steps), {**r["overall"], "cfg": cfg, "per_clip": r["seconds"]["generate"] / max(r["clips"], 1)})
+    rows = [(str(steps), {**r["overall"], "cfg": cfg, "per_clip": r["seconds"].get("sample_per_clip")})
             for (steps, cfg), r in sorted(reports.items())]
     return "\n".join(markdown_table(rows, "steps", columns))
 

@@ -68,6 +68,8 @@ def test_evaluate_resumes_and_refuses_a_different_setup(tiny_eval, tiny_model, c
     assert rc == 0 and "8 already done, 0 to sample" in stdout
     again = json.loads((out / "again.json").read_text())
     assert again["overall"] == before["overall"] and again["skeletons"] == before["skeletons"]
+    # nothing sampled this time: the per-clip cost is still that of the run that sampled the clips
+    assert 0 < before["seconds"]["sample_per_clip"] == again["seconds"]["sample_per_clip"]
     rc, _, err = _run(capsys, "--config", "zoo_heldout:tiny", "--checkpoint", tiny_model, "--out", out,
                       "--samples", 3, "--steps", 2)
     assert rc == 2 and err.startswith("error: ") and "another evaluation" in err and err.count("\n") == 1
@@ -180,7 +182,7 @@ def test_results_tables_commands_and_rows(tiny_eval, tmp_path):
     assert lines[7].startswith(f"| spider | {spider['fid']:.2f} | {spider['text_top1']:.2f} |")
     assert "| 3.25 |" in lines[7] and lines[8].startswith("| biped |")
     rows = rt.sampler_table({(10, 3.0): report, (2, 1.0): other}).splitlines()
-    per_clip = report["seconds"]["generate"] / report["clips"]
+    per_clip = report["seconds"]["sample_per_clip"]
     assert rows[2].startswith("| 2 | 1 | 12.50 |") and rows[3].startswith("| 10 | 3 |")
     assert rows[3].endswith(f"| {per_clip:.2f} |")
 

@@ -316,9 +316,10 @@ def check_manifest(out: Path, manifest: dict) -> None:
 def generate(split: Split, pairs: Sequence[Pair], out, *, checkpoint=None, steps=None, cfg=None,
              batch_size: int = 16) -> list[Path]:
     """Writes OUT/pairs.jsonl and runs `unimate sample` on it into OUT/clips (existing clips are
-    kept); returns the clip path of every pair."""
+    kept); returns the clip path of every pair. OUT/sampling.json adds up the clips sampled and
+    the seconds it took over every run that wrote to OUT (`sampling_cost`)."""
     from unimate_jax.animate_cli import sample_main
-    from unimate_jax.fileio import atomic_write_text
+    from unimate_jax.fileio import atomic_write_json, atomic_write_text
 
     out = Path(out)
     check_manifest(out, _manifest(split, pairs, checkpoint, steps, cfg))
@@ -332,12 +333,30 @@ def generate(split: Split, pairs: Sequence[Pair], out, *, checkpoint=None, steps
         argv += ["--cfg", repr(float(cfg))]
     if checkpoint is not None:
         argv += ["--checkpoint", str(checkpoint)]
-    sample_main(argv)
     paths = [clip_path(clips, k, p.row["asset"]) for k, p in enumerate(pairs)]
+    before = sum(p.is_file() for p in paths)
+    t0 = time.perf_counter()
+    sample_main(argv)
+    seconds = time.perf_counter() - t0
+    sampled = sum(p.is_file() for p in paths) - before
+    if sampled:
+        cost = sampling_cost(out) or {"clips": 0, "seconds": 0.0}
+        atomic_write_json(out / "sampling.json", {"clips": cost["clips"] + sampled,
+                                                  "seconds": cost["seconds"] + seconds})
     missing = [p for p in paths if not p.is_file()]
     if missing:
         raise ProtocolError(f"unimate sample did not write {len(missing)} clip(s), e.g. {missing[0]}")
     return paths
+
+
+def sampling_cost(out) -> dict | None:
+    """{"clips", "seconds"} that `unimate sample` spent on OUT's clips (model load and compiles
+    included) over every run, or None before the first."""
+    try:
+        cost = json.loads((Path(out) / "sampling.json").read_text())
+        return {"clips": int(cost["clips"]), "seconds": float(cost["seconds"])}
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
 
 
 # ============================================================================ per-clip analysis
@@ -607,6 +626,8 @@ def evaluate(spec: str, *, checkpoint=None, out, samples: int | None = None, ste
                              "zoo_shuffled_top1": meta.get("shuffled_top1"),
                              "held_out_family_top1": meta.get("held_out_family_top1")},
               "seconds": {"split": t1 - t0, "generate": t2 - t1, "metrics": t3 - t2, "total": t3 - t0}}
+    cost = sampling_cost(out)  # per clip over every run (this one may have resumed them all)
+    header["seconds"]["sample_per_clip"] = cost["seconds"] / cost["clips"] if cost else None
     return _finite_or_none({**header, **report})
 
 
