@@ -2,7 +2,7 @@
 """The CPU-scale tables of docs/results.md: ablations, and quality/time against Euler steps x CFG.
 
   # the default model and its ablations, each trained by the default recipe, on the held-out split
-  python benchmarks/results_tables.py models --variants default=default,no_graph_bias,no_spec_rope,no_topo
+  python benchmarks/results_tables.py models --cfg 3 --variants default=default,no_graph_bias,no_spec_rope,no_topo
 
   # the bundled model at 10/25/50 Euler steps x CFG 1/3/5
   python benchmarks/results_tables.py sampler --checkpoint default
@@ -66,6 +66,12 @@ def train_command(config: str, variant: str, workdir: pathlib.Path, extra: str =
     return ["train", "--config", spec, "--workdir", str(workdir)]
 
 
+def eval_folder(spec: str, steps=None, cfg=None) -> str:
+    """The evaluation folder's name in a workdir: the split, and the sampler settings if given."""
+    name = "eval_" + "".join(c if c.isalnum() else "-" for c in spec)
+    return name + (f"_steps{steps}" if steps is not None else "") + (f"_cfg{cfg:g}" if cfg is not None else "")
+
+
 def evaluate_command(checkpoint: str, out: pathlib.Path, *, spec: str, samples: int, steps=None,
                      cfg=None) -> list[str]:
     argv = ["evaluate", "--config", spec, "--checkpoint", checkpoint, "--out", str(out),
@@ -78,11 +84,16 @@ def evaluate_command(checkpoint: str, out: pathlib.Path, *, spec: str, samples: 
 
 
 def models_table(reports: dict[str, dict]) -> str:
-    """Markdown: one row per model (overall figures), then one row per morphology (group) with
-    each model's FID, Top-1 and Skate."""
+    """Markdown: one row per model (overall figures) and the reference clips' own figures (the
+    ceiling: every model is scored against the same references), then one row per morphology
+    (group) with each model's FID, Top-1 and Skate."""
     from unimate_jax.eval.protocol import markdown_table
 
-    lines = markdown_table([(name, r["overall"]) for name, r in reports.items()], "model", COLUMNS)
+    rows = [(name, r["overall"]) for name, r in reports.items()]
+    reference = next(iter(reports.values())).get("reference")
+    if reference:
+        rows.append(("reference clips", reference))
+    lines = markdown_table(rows, "model", COLUMNS)
     groups = dict.fromkeys(g for r in reports.values() for g in r["groups"])
     columns = [(f"{name}/{k}", f"{name} {h}", s, f) for name in reports for k, h, s, f in PER_MORPHOLOGY]
     rows = [(g, {f"{name}/{k}": r["groups"].get(g, {}).get(k) for name, r in reports.items()
@@ -127,6 +138,8 @@ def main(argv=None) -> int:
     m.add_argument("--train-variant", default="", help="appended to every variant (e.g. train_steps=2)")
     m.add_argument("--runs", default="runs/results", help="where the workdirs go")
     m.add_argument("--steps", type=int, help="Euler steps at evaluation (default: the model's)")
+    m.add_argument("--cfg", type=float, help="CFG scale at evaluation, the same for every model "
+                                             "(default: each model's own)")
     s = sub.choices["sampler"]
     s.add_argument("--checkpoint", default="default", help="model file, workdir or 'default'")
     s.add_argument("--steps", default="10,25,50")
@@ -142,8 +155,9 @@ def main(argv=None) -> int:
             else:
                 workdir = pathlib.Path(source)
                 _run(train_command(args.config, name, workdir, args.train_variant))
-            out = workdir / ("eval_" + "".join(c if c.isalnum() else "-" for c in args.eval))
-            _run(evaluate_command(source, out, spec=args.eval, samples=args.samples, steps=args.steps))
+            out = workdir / eval_folder(args.eval, args.steps, args.cfg)
+            _run(evaluate_command(source, out, spec=args.eval, samples=args.samples, steps=args.steps,
+                                  cfg=args.cfg))
             reports[name] = _report(out)
         table = models_table(reports)
     else:

@@ -37,4 +37,7 @@ def get_config(arg: str = ""):
                   zoo_clips_per_family=48, zoo_skeletons_per_family=12, zoo_frames=90,
                   real_dirs=("assets:truebones_chicken",)),
         mesh=dict(shape=(-1, 1, 1)))
+    # CFG 2, not the paper's 3: on the held-out split this small model follows the prompt as well
+    # or better at 2 (Top-1 0.37 vs 0.34) with less FID, foot sliding and jitter (docs/results.md).
+    config.sampling.cfg_scale = 2.0
     return config_lib.apply_variants(config, arg, train_lib.TRAIN_VARIANTS)

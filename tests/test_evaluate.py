@@ -164,6 +164,8 @@ def test_results_tables_commands_and_rows(tiny_eval, tmp_path):
     assert rt.parse_variants("default=runs/x, no_topo,shipped=default", tmp_path) == [
         ("default", "runs/x"), ("no_topo", str(tmp_path / "no_topo")), ("shipped", "default")]
     assert rt.is_model_file("default") and rt.is_model_file("m/model.npz") and not rt.is_model_file("runs/x")
+    assert rt.eval_folder("zoo_heldout:tiny") == "eval_zoo-heldout-tiny"
+    assert rt.eval_folder("zoo_heldout:tiny", 10, 3.0) == "eval_zoo-heldout-tiny_steps10_cfg3"
     assert rt.train_command("configs/default.py", "default", Path("w")) == [
         "train", "--config", "configs/default.py", "--workdir", "w"]
     assert rt.train_command("configs/tiny.py", "no_topo", Path("w"), "train_steps=2")[2] == \
@@ -173,14 +175,16 @@ def test_results_tables_commands_and_rows(tiny_eval, tmp_path):
     other["overall"]["fid"] = 12.5
     other["groups"]["spider"]["fid"] = 3.25
     lines = rt.models_table({"default": report, "no_topo": other}).splitlines()
-    assert lines[0].startswith("| model | FID | Div |") and len(lines) == 9 and lines[4] == ""
+    assert lines[0].startswith("| model | FID | Div |") and len(lines) == 10 and lines[5] == ""
     assert lines[3].startswith("| no_topo | 12.50 |")
+    ref = report["reference"]
+    assert lines[4].startswith(f"| reference clips | - | - | {ref['skate']:.3f} |")  # no FID, no Div
     assert lines[2].startswith(f"| default | {report['overall']['fid']:.2f} | {report['overall']['diversity']:.3f} |")
-    assert lines[5] == ("| morphology | default FID | default Top-1 | default Skate | no_topo FID | no_topo Top-1 "
+    assert lines[6] == ("| morphology | default FID | default Top-1 | default Skate | no_topo FID | no_topo Top-1 "
                         "| no_topo Skate |")
     spider = report["groups"]["spider"]
-    assert lines[7].startswith(f"| spider | {spider['fid']:.2f} | {spider['text_top1']:.2f} |")
-    assert "| 3.25 |" in lines[7] and lines[8].startswith("| biped |")
+    assert lines[8].startswith(f"| spider | {spider['fid']:.2f} | {spider['text_top1']:.2f} |")
+    assert "| 3.25 |" in lines[8] and lines[9].startswith("| biped |")
     rows = rt.sampler_table({(10, 3.0): report, (2, 1.0): other}).splitlines()
     per_clip = report["seconds"]["sample_per_clip"]
     assert rows[2].startswith("| 2 | 1 | 12.50 |") and rows[3].startswith("| 10 | 3 |")
@@ -208,7 +212,7 @@ def test_results_tables_models_evaluates_a_model_file_without_training(tiny_mode
                     "zoo_heldout:tiny", "--steps", "2"]) == 0
     out = capsys.readouterr().out
     assert "$ unimate train" not in out and f"--checkpoint {tiny_model}" in out
-    assert (tmp_path / "shipped" / "eval_zoo-heldout-tiny" / "report.json").is_file()
+    assert (tmp_path / "shipped" / "eval_zoo-heldout-tiny_steps2" / "report.json").is_file()
     assert any(line.startswith("| shipped |") for line in out.splitlines())
 
 

@@ -75,7 +75,7 @@ def _positive(kind):
 
 def _common_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--steps", type=_positive(int), help="Euler steps (default: the model's, 50)")
-    p.add_argument("--cfg", type=float, help="classifier-free guidance scale (default: the model's, 3)")
+    p.add_argument("--cfg", type=float, help="classifier-free guidance scale (default: the model's; 2 for the bundled model, 3 in configs/paper.py)")
     p.add_argument("--checkpoint", help="a training workdir (its EMA params) or a model file "
                                         "(.npz from `unimate export`); default: the bundled model")
     p.add_argument("--foot-lock", "--foot_lock", action="store_true",
