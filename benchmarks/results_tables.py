@@ -4,8 +4,8 @@
   # the default model and its ablations, each trained by the default recipe, on the held-out split
   python benchmarks/results_tables.py models --cfg 3 --variants default=default,no_graph_bias,no_spec_rope,no_topo
 
-  # the bundled model at 10/25/50 Euler steps x CFG 1/3/5
-  python benchmarks/results_tables.py sampler --checkpoint default
+  # the bundled model at 10/25/50 Euler steps x CFG 1/2/3/5
+  python benchmarks/results_tables.py sampler --checkpoint default --steps 10,25,50 --cfg 1,2,3,5
 
 Every stage resumes: a variant whose workdir has its final checkpoint is not retrained (a
 partly trained one resumes), and `unimate evaluate` keeps the clips it already wrote, so an

@@ -75,7 +75,8 @@ def _positive(kind):
 
 def _common_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--steps", type=_positive(int), help="Euler steps (default: the model's, 50)")
-    p.add_argument("--cfg", type=float, help="classifier-free guidance scale (default: the model's; 2 for the bundled model, 3 in configs/paper.py)")
+    p.add_argument("--cfg", type=float, help="classifier-free guidance scale (default: the model's; "
+                                             "2 for the bundled model, 3 in configs/paper.py)")
     p.add_argument("--checkpoint", help="a training workdir (its EMA params) or a model file "
                                         "(.npz from `unimate export`); default: the bundled model")
     p.add_argument("--foot-lock", "--foot_lock", action="store_true",
@@ -86,7 +87,8 @@ def _common_args(p: argparse.ArgumentParser) -> None:
                    help="compute dtype of the sampler (default: the model's, float32); bfloat16 "
                         "runs the matmuls in bf16 with float32 accumulation: faster for large "
                         "models on CPUs with AMX and on GPUs, outputs differ at bf16 rounding")
-    p.add_argument("--root-trajectory", "--root_trajectory", choices=("fused", "position", "velocity", "hybrid"),
+    p.add_argument("--root-trajectory", "--root_trajectory",
+                   choices=("fused", "position", "velocity", "hybrid"),
                    help="how the root path is read from the sampled features (default fused: the "
                         "least-squares path of the position and velocity channels; position: the "
                         "position channel, jittery on generated clips; velocity: the integrated "
