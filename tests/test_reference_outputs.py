@@ -1,8 +1,9 @@
 """The optimised TADiT forward and sampler against outputs of the implementation before them.
 
 `tests/data/tadit_reference.npz` holds the forward and a 4-step CFG sampler call with known
-values, made at commit 015306c (attention in the (*batch, L, H, Dh) layout, mask applied with
-`where`, softmax before the value matmul) from the inputs rebuilt below. Every later speed-up
+values, made with the implementation of commit 015306c (attention in the (*batch, L, H, Dh)
+layout, mask applied with `where`, softmax before the value matmul) from the inputs rebuilt below
+(regenerated 2026-12-17 with machine-independent eigenvectors, same code). Every later speed-up
 (layouts, additive masks, deferred normalisation, hoisting) must reproduce them to float tolerance.
 """
 from __future__ import annotations
@@ -32,6 +33,10 @@ def _case(variant: str):
     flat = {k: np.asarray(v) + 0.05 * rng.standard_normal(v.shape).astype(np.float32) for k, v in flat.items()}
     x, tau, skel, text, tmask, fmask, drop = example_inputs(cfg.model, 2, 8, 16, seed=3)
     skel = skel.replace(joint_mask=skel.joint_mask & (np.arange(16) < np.array([[11], [16]])))
+    # Eigenvectors from a seeded RNG, not LAPACK: the toy trees have repeated Laplacian
+    # eigenvalues, whose eigenvector basis differs between CPUs (AMD vs Intel BLAS kernels).
+    eig = np.random.default_rng(2).standard_normal(np.shape(skel.eigvecs)).astype(np.float32)
+    skel = skel.replace(eigvecs=np.where(np.asarray(skel.joint_mask)[..., None], eig, 0.0).astype(np.float32))
     fmask = fmask & (np.arange(8) < np.array([[6], [8]]))
     tmask = tmask & (np.arange(tmask.shape[1]) < np.array([[3], [5]]))
     return cfg, model, traverse_util.unflatten_dict(flat, sep="/"), (x, tau, skel, text, tmask, fmask,
