@@ -255,7 +255,7 @@ def test_body_height_is_the_vertical_extent_floored_for_flat_rigs():
     standing, _ = Skeleton.from_parents([-1, 0, 1], [[0, 0, 0], [0, 2.0, 0], [1.0, 0, 0]], ["Hips", "Spine", "Arm"])
     assert body_height(standing) == pytest.approx(2.0)  # taller than the floor: the vertical extent
     flat, _ = Skeleton.from_parents([-1, 0, 1, 2], [[0, 0, 0], [1.0, 0, 0], [1.0, 0, 0], [1.0, 0, 0]],
-                                 ["Head", "Spine", "Spine1", "Tail"])
+                                    ["Head", "Spine", "Spine1", "Tail"])
     assert body_height(flat) == pytest.approx(BODY_HEIGHT_FLOOR * 3.0)  # lying flat: 0.1 of its length
     t = 5
     rot = np.zeros((t, 4, 4))

@@ -318,7 +318,7 @@ class Animator:
             size = batch_size or len(members)
             for start in range(0, len(members), size):
                 chunk = members[start:start + size]
-                padded = min(size, 1 << (len(chunk) - 1).bit_length()) if batch_size else size
+                padded = min(size, 1 << (len(chunk) - 1).bit_length())  # no-op for a full chunk
                 rows = chunk + [chunk[-1]] * (padded - len(chunk))
                 reqs = [requests[i] for i in rows]
                 skel = build_skeleton_batch([r.rig.descriptors for r in reqs],
