@@ -63,18 +63,27 @@ def forward(model, params, config, batch, frames, joints, bucket, repeats) -> di
     return dict(batch=batch, seconds=s, flops=cost_flops(fn), compile_s=compile_s)
 
 
-def clip(model, params, config, batch, frames, joints, bucket, scan_steps, steps, fwd2) -> dict:
-    """Per-clip time of a `steps`-step CFG clip at `batch`, from a `scan_steps`-step scan."""
+def compile_clip(model, params, config, batch, frames, joints, bucket, scan_steps):
+    """The `scan_steps`-step CFG sampler at `batch`, compiled: a no-argument callable."""
     from unimate_jax.sampling import make_sampler
 
     _, _, skel, text, tmask, fmask, _ = _inputs(config, batch, frames, joints, bucket)
     sample = make_sampler(model, config)
     call = (params, jax.random.key(0), skel, text, tmask, fmask, None, None, jnp.asarray(3.0, jnp.float32), None)
     fn = sample.jitted.lower(*call, num_steps=scan_steps).compile()
-    s = median_time(lambda: fn(*call), 2)
-    total = s * steps / scan_steps
-    return dict(batch=batch, scan_steps=scan_steps, scan_s=s, clip_s=total / batch,
-                flops_per_s=fwd2 * scan_steps / s)
+    jax.block_until_ready(fn(*call))
+    return lambda: fn(*call)
+
+
+def time_clips(runs: dict, repeats: int) -> dict:
+    """Median seconds of each compiled scan in `runs` ({batch: fn}), timed in interleaved rounds
+    (batch 1, batch 16, batch 1, ...) so that a drift in the machine's speed hits every batch
+    alike and the batch-gain ratio stays a same-run ratio."""
+    times = {b: [] for b in runs}
+    for _ in range(repeats):
+        for b, fn in runs.items():
+            times[b].append(median_time(fn, 1))
+    return {b: float(np.median(t)) for b, t in times.items()}
 
 
 def breakdown(config, batch: int, frames: int, bucket: int, repeats: int) -> dict:
@@ -175,15 +184,18 @@ def main(argv=None):
         print(f"  forward B={b:<3} {r['seconds'] * 1e3:9.1f} ms  {r['flops'] / 1e9:8.2f} GFLOP  "
               f"{r['flops'] / r['seconds'] / 1e9:6.1f} GFLOP/s = {r['flops'] / r['seconds'] / best:5.1%} "
               f"of matmul  (compile {r['compile_s']:.1f} s){tag}", flush=True)
-    for b in (int(x) for x in args.clip_batches.split(",")):
-        r = clip(model, params, config, b, args.frames, args.joints, bucket, args.scan_steps,
-                 args.steps, fwd_by_batch[2 * b]["flops"])
+    clip_batches = [int(x) for x in args.clip_batches.split(",")]
+    runs = {b: compile_clip(model, params, config, b, args.frames, args.joints, bucket, args.scan_steps)
+            for b in clip_batches}
+    for b, s in time_clips(runs, max(args.repeats, 2)).items():
+        r = dict(batch=b, scan_steps=args.scan_steps, scan_s=s, clip_s=s * args.steps / args.scan_steps / b,
+                 flops_per_s=fwd_by_batch[2 * b]["flops"] * args.scan_steps / s)
         res["clip"].append(r)
         print(f"  {args.steps}-step CFG clip, batch {b:<3} {r['clip_s']:8.2f} s per clip "
               f"({1 / r['clip_s']:.3f} clips/s; {args.scan_steps} steps run in {r['scan_s']:.2f} s, "
               f"extrapolated)  {r['flops_per_s'] / 1e9:6.1f} GFLOP/s = {r['flops_per_s'] / best:5.1%} "
               "of matmul", flush=True)
-    for b in (int(x) for x in args.clip_batches.split(",")):
+    for b in clip_batches:
         one, two = fwd_by_batch.get(b), fwd_by_batch[2 * b]
         if one is not None:
             res.setdefault("cfg_cost", []).append(dict(batch=b, one_2b_s=two["seconds"], two_b_s=2 * one["seconds"]))

@@ -209,6 +209,18 @@ def test_spec_rope_linear_is_relative_prop1():
     assert float(jnp.abs(dots - jnp.einsum("hid,hjd->ij", q, k)).max()) > 1e-2  # rotation acts
 
 
+def test_rotate_is_the_appendix_pair_rotation():
+    # channel pair (2n, 2n+1) times [[cos, sin], [-sin, cos]], written out per pair
+    rng = np.random.default_rng(1)
+    x = rng.normal(size=(2, 3, 5, 8)).astype(np.float32)       # (B, H, L, Dh)
+    ang = rng.normal(size=(2, 5, 4)).astype(np.float32)        # (B, L, Dh/2), shared by heads
+    c, s = np.cos(ang)[:, None], np.sin(ang)[:, None]
+    want = np.empty_like(x)
+    want[..., 0::2] = c * x[..., 0::2] + s * x[..., 1::2]
+    want[..., 1::2] = -s * x[..., 0::2] + c * x[..., 1::2]
+    np.testing.assert_allclose(np.asarray(rotate(jnp.asarray(x), jnp.asarray(ang))), want, atol=1e-6)
+
+
 def test_signnet_is_sign_invariant():
     rng = np.random.default_rng(0)
     u = jnp.asarray(rng.normal(size=(2, 6, 8)), jnp.float32)

@@ -20,13 +20,18 @@ def rotate(x, angles):
     Args:
       x: (..., H, L, Dh) queries or keys (heads-major, as `attention.attention`).
       angles: (..., L, Dh/2), broadcast over heads.
+
+    Written as y = C * x + S * swap_pairs(x), with C = (cos, cos) and S = (sin, -sin) per pair,
+    so every operand is x's own layout: the stride-2 slices and the stack of the textbook form
+    left XLA on CPU an unfused gather-like loop 3-5x slower than this (the tables are
+    angle-sized and loop-invariant in the sampler).
     """
-    cos = jnp.cos(angles)[..., None, :, :].astype(x.dtype)
-    sin = jnp.sin(angles)[..., None, :, :].astype(x.dtype)
-    x0, x1 = x[..., 0::2], x[..., 1::2]
-    y0 = cos * x0 + sin * x1
-    y1 = -sin * x0 + cos * x1
-    return jnp.stack([y0, y1], axis=-1).reshape(x.shape)
+    c, s = jnp.cos(angles), jnp.sin(angles)
+    table = lambda a, b: jnp.stack([a, b], axis=-1).reshape(angles.shape[:-1] + (-1,))[..., None, :, :]
+    cos, sin = table(c, c).astype(x.dtype), table(s, -s).astype(x.dtype)
+    pairs = x.reshape(x.shape[:-1] + (-1, 2))
+    swapped = pairs[..., ::-1].reshape(x.shape)  # (x1, x0) in each channel pair
+    return cos * x + sin * swapped
 
 
 def temporal_angles(num_positions: int, head_dim: int, base: float = 10000.0):
