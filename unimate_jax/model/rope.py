@@ -22,9 +22,9 @@ def rotate(x, angles):
       angles: (..., L, Dh/2), broadcast over heads.
 
     Written as y = C * x + S * swap_pairs(x), with C = (cos, cos) and S = (sin, -sin) per pair,
-    so every operand is x's own layout: the stride-2 slices and the stack of the textbook form
-    left XLA on CPU an unfused gather-like loop 3-5x slower than this (the tables are
-    angle-sized and loop-invariant in the sampler).
+    so every operand is in x's own layout: with the stride-2 slices and the stack of the textbook
+    form, XLA on CPU ran QK-norm + RoPE 1.9x slower (`bench_sampling.py` breakdown). The tables
+    are angle-sized and loop-invariant in the sampler.
     """
     c, s = jnp.cos(angles), jnp.sin(angles)
     table = lambda a, b: jnp.stack([a, b], axis=-1).reshape(angles.shape[:-1] + (-1,))[..., None, :, :]
