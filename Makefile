@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-.PHONY: setup demo test test-slow bench clean
+.PHONY: setup demo test test-slow bench gpu-wheels clean
 
 $(BIN)/activate:
 	$(PYTHON) -m venv $(VENV)
@@ -30,6 +30,11 @@ test: setup
 # that is "no slow checks here", not a failure, so only other non-zero codes fail the target.
 test-slow: setup
 	$(BIN)/python -m pytest -m slow; rc=$$?; if [ $$rc -eq 5 ]; then echo "no tests are marked slow"; else exit $$rc; fi
+
+# The one package benchmarks/gpu_check.sh needs that the GPU machines' image lacks (they cannot
+# reach PyPI): downloaded here, carried there.
+gpu-wheels: setup
+	$(BIN)/pip download -q --no-deps -d .gpu_wheels "ml-collections==$$($(BIN)/python -c 'import importlib.metadata as m; print(m.version("ml_collections"))')"
 
 bench: setup
 	$(BIN)/python benchmarks/bench_model.py --config configs/tiny.py
