@@ -36,4 +36,4 @@ run sampling_paper_bf16_fused "$PY" $S --config "$PAPER:bf16,fused" --batches 1,
   --json "$OUT/sampling_paper_bf16_fused.json"
 run sampling_default "$PY" $S --config "$DEFAULT" --batches 1,2,16 --no-breakdown --json "$OUT/sampling_default.json"
 run train_paper_bf16 "$PY" benchmarks/bench_train.py --configs "$PAPER:bf16" --batch 8 \
-  ${QUICK:+--frames 8 --joints 8} --json "$OUT/train_paper_bf16.json"
+  $SIZES --json "$OUT/train_paper_bf16.json"
