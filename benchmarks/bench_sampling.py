@@ -2,8 +2,9 @@
 """Sampling speed against this machine's limit, in one run (issue: sampling speed).
 
 Prints, for one config and one rig size (real joints padded to the config's joint bucket):
-  - the dense matmul rate of the model's compute dtype (the reference every FLOP/s figure is a
-    fraction of; for `:bf16`, bf16 operands with f32 output, and the f32 rate as well);
+  - the dense matmul rate of the model's compute dtype (for `:bf16`, bf16 operands with f32
+    output, and the f32 rate as well), at the start and again around every timing: each FLOP/s
+    figure is a fraction of the rate measured just before and after it (`bracketed`);
   - the forward at each batch (default 1, 2 and 16): wall time, XLA-counted FLOPs, FLOP/s;
   - a CFG clip's time at batch 1 and 16 (the CFG forward runs at 2B): the jitted Euler scan is
     timed at `--scan-steps` steps and extrapolated linearly to `--steps` (said in the output);
@@ -59,8 +60,8 @@ def forward(model, params, config, batch, frames, joints, bucket, repeats) -> di
     t0 = time.perf_counter()
     fn = jax.jit(model.apply).lower({"params": params}, *args).compile()
     compile_s = time.perf_counter() - t0
-    s = median_time(lambda: fn({"params": params}, *args), repeats)
-    return dict(batch=batch, seconds=s, flops=cost_flops(fn), compile_s=compile_s)
+    s, ref = bracketed(lambda: median_time(lambda: fn({"params": params}, *args), repeats), config.model.dtype)
+    return dict(batch=batch, seconds=s, flops=cost_flops(fn), compile_s=compile_s, matmul_flops_per_s=ref)
 
 
 def compile_clip(model, params, config, batch, frames, joints, bucket, scan_steps):
@@ -75,15 +76,27 @@ def compile_clip(model, params, config, batch, frames, joints, bucket, scan_step
     return lambda: fn(*call)
 
 
-def time_clips(runs: dict, repeats: int) -> dict:
-    """Median seconds of each compiled scan in `runs` ({batch: fn}), timed in interleaved rounds
-    (batch 1, batch 16, batch 1, ...) so that a drift in the machine's speed hits every batch
-    alike and the batch-gain ratio stays a same-run ratio."""
+def bracketed(fn, dtype: str):
+    """(fn(), the matmul rate measured just before and just after it, averaged).
+
+    The machine's speed drifts (up to 15% within ten minutes on the 2-core development VM), so
+    each share-of-matmul figure is taken against the rate measured around its own timing, not
+    only against the one at the start of the run."""
+    rate = lambda: max(matmul_flops_per_s(sizes=(1024, 2048), repeats=3, dtype=dtype).values())
+    before = rate()
+    out = fn()
+    return out, (before + rate()) / 2
+
+
+def time_clips(runs: dict, repeats: int, dtype: str) -> dict:
+    """{batch: (median seconds, median bracketing matmul rate)} of each compiled scan in `runs`
+    ({batch: fn}), timed in interleaved rounds (batch 1, batch 16, batch 1, ...) so that a drift
+    in the machine's speed hits every batch alike and the batch-gain ratio stays a same-run ratio."""
     times = {b: [] for b in runs}
     for _ in range(repeats):
         for b, fn in runs.items():
-            times[b].append(median_time(fn, 1))
-    return {b: float(np.median(t)) for b, t in times.items()}
+            times[b].append(bracketed(lambda: median_time(fn, 1), dtype))
+    return {b: tuple(float(np.median(col)) for col in zip(*t)) for b, t in times.items()}
 
 
 def breakdown(config, batch: int, frames: int, bucket: int, repeats: int) -> dict:
@@ -182,19 +195,19 @@ def main(argv=None):
             res["forward"].append(r)
         tag = "" if shown else "  (the CFG forward of a clip batch)"
         print(f"  forward B={b:<3} {r['seconds'] * 1e3:9.1f} ms  {r['flops'] / 1e9:8.2f} GFLOP  "
-              f"{r['flops'] / r['seconds'] / 1e9:6.1f} GFLOP/s = {r['flops'] / r['seconds'] / best:5.1%} "
-              f"of matmul  (compile {r['compile_s']:.1f} s){tag}", flush=True)
+              f"{r['flops'] / r['seconds'] / 1e9:6.1f} GFLOP/s = {r['flops'] / r['seconds'] / r['matmul_flops_per_s']:5.1%} "
+              f"of matmul {r['matmul_flops_per_s'] / 1e9:.0f}  (compile {r['compile_s']:.1f} s){tag}", flush=True)
     clip_batches = [int(x) for x in args.clip_batches.split(",")]
     runs = {b: compile_clip(model, params, config, b, args.frames, args.joints, bucket, args.scan_steps)
             for b in clip_batches}
-    for b, s in time_clips(runs, max(args.repeats, 2)).items():
+    for b, (s, ref) in time_clips(runs, max(args.repeats, 2), config.model.dtype).items():
         r = dict(batch=b, scan_steps=args.scan_steps, scan_s=s, clip_s=s * args.steps / args.scan_steps / b,
-                 flops_per_s=fwd_by_batch[2 * b]["flops"] * args.scan_steps / s)
+                 flops_per_s=fwd_by_batch[2 * b]["flops"] * args.scan_steps / s, matmul_flops_per_s=ref)
         res["clip"].append(r)
         print(f"  {args.steps}-step CFG clip, batch {b:<3} {r['clip_s']:8.2f} s per clip "
               f"({1 / r['clip_s']:.3f} clips/s; {args.scan_steps} steps run in {r['scan_s']:.2f} s, "
-              f"extrapolated)  {r['flops_per_s'] / 1e9:6.1f} GFLOP/s = {r['flops_per_s'] / best:5.1%} "
-              "of matmul", flush=True)
+              f"extrapolated)  {r['flops_per_s'] / 1e9:6.1f} GFLOP/s = {r['flops_per_s'] / ref:5.1%} "
+              f"of matmul {ref / 1e9:.0f}", flush=True)
     for b in clip_batches:
         one, two = fwd_by_batch.get(b), fwd_by_batch[2 * b]
         if one is not None:
