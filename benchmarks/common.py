@@ -1,6 +1,7 @@
 """Shared by the benchmark scripts: wall-clock medians and this machine's dense-matmul rate."""
 from __future__ import annotations
 
+import functools
 import statistics
 import time
 
@@ -26,10 +27,19 @@ def matmul_flops_per_s(sizes=(512, 1024, 2048), repeats: int = 5, dtype: str = "
     import jax
     import jax.numpy as jnp
 
+    f = _square_matmul()
     out = {}
     for n in sizes:
         a = jax.random.normal(jax.random.key(0), (n, n), jnp.float32).astype(dtype)
-        f = jax.jit(lambda x: jnp.dot(x, x, preferred_element_type=jnp.float32))
         jax.block_until_ready(f(a))
         out[n] = 2.0 * n ** 3 / median_time(lambda: f(a), repeats)
     return out
+
+
+@functools.cache
+def _square_matmul():
+    """One jitted x @ x (f32 output) for every call, so repeated rate checks compile once per shape."""
+    import jax
+    import jax.numpy as jnp
+
+    return jax.jit(lambda x: jnp.dot(x, x, preferred_element_type=jnp.float32))
