@@ -30,7 +30,7 @@ def bench(spec: str, batch: int, frames: int | None, joints: int | None, steps: 
           repeats: int, sample_repeats: int) -> dict:
     from unimate_jax import flow
     from unimate_jax.config_loading import load_config
-    from unimate_jax.model.batch import Batch, MotionBatch, joint_bucket
+    from unimate_jax.data.batch import Batch, MotionBatch, joint_bucket
     from unimate_jax.model.tadit import TADiT, example_inputs, init_params
     from unimate_jax.sampling import make_sampler
 

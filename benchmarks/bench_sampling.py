@@ -36,7 +36,7 @@ from unimate_jax.model.info import cost_flops
 
 def _setup(spec: str, joints: int):
     from unimate_jax.config_loading import load_config
-    from unimate_jax.model.batch import joint_bucket
+    from unimate_jax.data.batch import joint_bucket
     from unimate_jax.model.tadit import TADiT, init_params
 
     config = load_config(spec)
@@ -133,7 +133,7 @@ def breakdown(config, batch: int, frames: int, bucket: int, repeats: int) -> dic
 def compile_count(spec: str, frames: int) -> dict:
     """Sampler compiles over rigs of 8..128 joints (one per joint bucket) and their total time."""
     from unimate_jax.config_loading import load_config
-    from unimate_jax.model.batch import joint_bucket
+    from unimate_jax.data.batch import joint_bucket
     from unimate_jax.model.tadit import TADiT, init_params
     from unimate_jax.sampling import make_sampler
 

@@ -24,7 +24,7 @@ from unimate_jax.model.info import cost_flops  # noqa: E402
 
 
 def _batch(config, batch, frames, joints):
-    from unimate_jax.model.batch import Batch, MotionBatch
+    from unimate_jax.data.batch import Batch, MotionBatch
     from unimate_jax.model.tadit import example_inputs
 
     x, _, skel, text, text_mask, frame_mask, _ = example_inputs(

@@ -24,7 +24,7 @@ import pathlib
 import sys
 
 EVAL_SPEC = "zoo_heldout:motions=walk+stand_still+jump"  # 9 rigs, 19 prompts; the CPU-scale split
-COLUMNS = (  # (report key in `overall`, header, scale, format), as `eval.protocol.COLUMNS`
+COLUMNS = (  # (report key in `overall`, header, scale, format), as `eval.report.COLUMNS`
     ("fid", "FID", 1, ".2f"), ("diversity", "Div", 1, ".3f"), ("skate", "Skate", 1, ".3f"),
     ("slide", "Slide (1e-2)", 100, ".2f"), ("text_top1", "Top-1", 1, ".2f"), ("r_precision_1", "R@1", 1, ".2f"),
     ("travel", "travel", 1, ".2f"), ("articulation", "artic", 1, ".1f"), ("jitter", "jitter", 1, ".2f"),
@@ -87,7 +87,7 @@ def models_table(reports: dict[str, dict]) -> str:
     """Markdown: one row per model (overall figures) and the reference clips' own figures (the
     ceiling: every model is scored against the same references), then one row per morphology
     (group) with each model's FID, Top-1 and Skate."""
-    from unimate_jax.eval.protocol import markdown_table
+    from unimate_jax.eval.report import markdown_table
 
     rows = [(name, r["overall"]) for name, r in reports.items()]
     reference = next(iter(reports.values())).get("reference")
@@ -103,7 +103,7 @@ def models_table(reports: dict[str, dict]) -> str:
 
 def sampler_table(reports: dict[tuple[int, float], dict]) -> str:
     """Markdown: one row per (steps, cfg) with the overall metrics and the seconds per clip."""
-    from unimate_jax.eval.protocol import markdown_table
+    from unimate_jax.eval.report import markdown_table
 
     columns = [("cfg", "CFG", 1, "g"), *COLUMNS, ("per_clip", "s/clip", 1, ".2f")]
     rows = [(str(steps), {**r["overall"], "cfg": cfg, "per_clip": r["seconds"].get("sample_per_clip")})

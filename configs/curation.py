@@ -6,24 +6,24 @@ Variants (comma-separated):
   lenient    looser limits (keeps more of a noisy corpus)
   no_filter  static and implausibility filters off (the paper's curation ablation)
 """
+from unimate_jax.config_loading import apply_variants
 from unimate_jax.data.curation import default_config
 
 
+def _limits(static_threshold: float, max_root_speed: float, max_angular_speed: float):
+    def handler(config, value):
+        config.static_threshold = static_threshold
+        config.max_root_speed = max_root_speed
+        config.max_angular_speed = max_angular_speed
+    return handler
+
+
+VARIANTS = {
+    "strict": _limits(0.02, 10.0, 30.0),
+    "lenient": _limits(0.005, 40.0, 90.0),
+    "no_filter": _limits(0.0, float("inf"), float("inf")),
+}
+
+
 def get_config(arg: str = ""):
-    config = default_config()
-    for variant in filter(None, (arg or "").split(",")):
-        if variant == "strict":
-            config.static_threshold = 0.02
-            config.max_root_speed = 10.0
-            config.max_angular_speed = 30.0
-        elif variant == "lenient":
-            config.static_threshold = 0.005
-            config.max_root_speed = 40.0
-            config.max_angular_speed = 90.0
-        elif variant == "no_filter":
-            config.static_threshold = 0.0
-            config.max_root_speed = float("inf")
-            config.max_angular_speed = float("inf")
-        else:
-            raise ValueError(f"unknown curation variant {variant!r} (expected strict, lenient, no_filter)")
-    return config
+    return apply_variants(default_config(), arg, VARIANTS, what="curation")

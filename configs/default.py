@@ -13,11 +13,9 @@ Train it (the command that made the shipped checkpoint; see docs/animate.md):
 Variants: those of configs/paper.py (no_graph_bias, no_spec_rope, no_topo, ..., frames=N).
 """
 from unimate_jax.data import zoo
+from unimate_jax.data.zoo.held_out import HELD_OUT_FAMILIES, HELD_OUT_STYLES
 from unimate_jax.model import config as config_lib
 from unimate_jax.train import config as train_lib
-
-HELD_OUT_FAMILIES = ("spider",)
-HELD_OUT_STYLES = ("blender",)
 
 
 def model_overrides() -> dict:

@@ -7,8 +7,9 @@ from unimate_jax.train import config as train_lib
 
 
 def model_overrides() -> dict:
+    # text_dim / name_dim 384: data.text_encoder="minilm", the packaged all-MiniLM-L6-v2.
     return dict(num_blocks=2, d_model=32, num_heads=2, ffn_dim=128, d_e=8, m=8, signnet_hidden=8,
-                n_q=2, text_dim=16, name_dim=16, max_hops=8, max_depth=8,
+                n_q=2, text_dim=384, name_dim=384, max_hops=8, max_depth=8,
                 joint_buckets=(8, 16, 32, 64, 128), num_frames=8)
 
 
@@ -21,6 +22,4 @@ def get_config(arg: str = ""):
         train=dict(steps=200, batch_size=8, learning_rate=3e-3, log_every=1, checkpoint_every=10),
         data=dict(text_encoder="minilm", num_frames=8, zoo_clips_per_family=2, zoo_frames=40),
         mesh=dict(shape=(-1, 1, 1)))
-    # data.text_encoder="minilm" (the packaged all-MiniLM-L6-v2) sets the text widths to 384.
-    config_lib.MODEL_VARIANTS["minilm"](config, None)
     return config_lib.apply_variants(config, arg, train_lib.TRAIN_VARIANTS)

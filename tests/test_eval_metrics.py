@@ -3,11 +3,11 @@ import numpy as np
 import pytest
 
 from unimate_jax.errors import UnimateError
-from unimate_jax.eval import (DiversityError, FidError, FootContactError, KineticError, contact_joints,
+from unimate_jax.metrics import (DiversityError, FidError, FootContactError, KineticError, contact_joints,
                               diversity, fid, foot_contact_metrics, frechet_distance,
                               frechet_distance_from_stats, kinetic_features, mean_foot_contact,
                               per_skeleton_fid, rest_root_height, skating_ratio, sliding_distance)
-from unimate_jax.eval.foot_contact import FootContactMetrics
+from unimate_jax.metrics.foot_contact import FootContactMetrics
 from unimate_jax.names import standardize
 
 
@@ -199,7 +199,7 @@ def test_normalized_fid_floors_a_near_constant_reference_dimension():
     # A joint that barely moves in every reference (std of rounding size) while the generated
     # clips move it: its std is raised to STD_FLOOR x the median std, so it weighs like a
     # dimension of that std instead of deciding the score alone (1e18 unfloored).
-    from unimate_jax.eval.fid import STD_FLOOR
+    from unimate_jax.metrics.fid import STD_FLOOR
 
     rng = np.random.default_rng(6)
     gen, ref = rng.normal(size=(6, 5)), rng.normal(size=(8, 5))
@@ -249,7 +249,7 @@ def test_diversity_of_identical_and_of_known_samples():
 # ------------------------------------------------------------------------------ control figures
 def test_body_height_is_the_vertical_extent_floored_for_flat_rigs():
     from unimate_jax.animation import Animation
-    from unimate_jax.eval.control import BODY_HEIGHT_FLOOR, body_height, control_figures
+    from unimate_jax.metrics.control import BODY_HEIGHT_FLOOR, body_height, control_figures
     from unimate_jax.skeleton import Skeleton
 
     standing, _ = Skeleton.from_parents([-1, 0, 1], [[0, 0, 0], [0, 2.0, 0], [1.0, 0, 0]], ["Hips", "Spine", "Arm"])

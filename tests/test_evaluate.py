@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from unimate_jax import cli
-from unimate_jax.eval import protocol
+from unimate_jax.eval import protocol, splits
 
 from conftest import CHICKEN_BVH
 
@@ -54,7 +54,7 @@ def test_evaluate_writes_the_table_json_and_markdown(tiny_eval):
         assert row["finite"] == 1.0 and row["text_clips"] == row["clips"]
     assert report["candidates"] == ["stand_still", "walk"]
     assert len(report["per_prompt"]) == 4 and report["reference"]["clips"] == 2 * 2 * 3
-    assert len(list((out / "clips").glob("*.bvh"))) == 8  # written by `unimate sample`
+    assert len(list((out / "clips").glob("*.bvh"))) == 8  # written by batch sampling
     md = (out / "report.md").read_text()
     assert "| group |" in md and "| spider |" in md and "| overall |" in md and "## Per skeleton" in md
     assert "overall" in stdout and "FID" in stdout and "Top-1" in stdout
@@ -102,14 +102,14 @@ def test_truebones_split_from_a_data_folder(tmp_path, monkeypatch):
         shutil.copy(CHICKEN_BVH, tmp_path / name.lower() / f"{name}_Walk.bvh")
         shutil.copy(CHICKEN_BVH, tmp_path / name.lower() / f"{name}_TPOSE.bvh")
     shutil.copy(CHICKEN_BVH, tmp_path / "Raptor_Walk.bvh")  # or flat <Character>_<clip>.bvh files
-    config = protocol.check_split("truebones", tmp_path)
-    split = protocol.build_split(config, tmp_path / "out")
+    config = splits.check_split("truebones", tmp_path)
+    split = splits.build_split(config, tmp_path / "out")
     assert split.seed == 10 and split.num_prompts == 58 and len(split.rigs) == 7
     crab = next(r for r in split.rigs if r.name == "Crab")
     assert crab.group == "insectoid" and crab.asset.endswith("Crab_TPOSE.bvh")
     assert [Path(p).name for p in crab.references] == ["Crab_Walk.bvh"]
     assert {r.group for r in split.rigs} == {"bipedal", "quadrupedal", "avian", "marine", "insectoid", "serpentine"}
-    pairs = protocol.sample_pairs(split, 5)
+    pairs = splits.split_pairs(split, 5)
     assert len(pairs) == 290 and {p.row["seed"] for p in pairs} == {10, 11, 12, 13, 14}
     assert not (tmp_path / "out").exists()  # the Truebones split reads the user's files in place
 
@@ -120,10 +120,10 @@ def test_zoo_split_holds_out_what_the_default_config_holds_out():
     spec = importlib.util.spec_from_file_location("default_cfg", ROOT / "configs/default.py")
     default = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(default)
-    config = protocol.load_split_config("zoo_heldout")
+    config = splits.load_split_config("zoo_heldout")
     assert tuple(config.held_out_families) == default.HELD_OUT_FAMILIES
     assert tuple(config.held_out_styles) == default.HELD_OUT_STYLES
-    assert config.seed not in (0, 1000, 7001, 7002)  # training zoo, eval.held_out, the judge
+    assert config.seed not in (0, 7001, 7002)  # training zoo, the judge
     from unimate_jax.data import zoo
 
     assert set(config.seen_families) | set(config.held_out_families) == set(zoo.FAMILIES)
@@ -238,3 +238,39 @@ def test_results_tables_models_end_to_end(tmp_path, capsys, monkeypatch):
     assert rt.main(argv) == 0
     again = capsys.readouterr().out
     assert "nothing to do" in again and again.count("8 already done, 0 to sample") == 2
+
+
+def test_split_configs_load_from_an_installed_wheel(tmp_path):
+    """The splits ship inside the package: a wheel installed outside the checkout loads them by name
+    from any working directory (they used to be read from the checkout's configs/eval/)."""
+    import subprocess
+    import sys
+    import sysconfig
+
+    src = tmp_path / "src"  # build from a copy, so the checkout gets no build/ folder
+    src.mkdir()
+    for name in ("pyproject.toml", "README.md"):
+        shutil.copy(ROOT / name, src / name)
+    shutil.copytree(ROOT / "unimate_jax", src / "unimate_jax",
+                    ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+    pip = [sys.executable, "-m", "pip", "-q", "--disable-pip-version-check"]
+    subprocess.run([*pip, "wheel", "--no-deps", "--no-build-isolation", "-w", str(tmp_path / "wheel"), str(src)],
+                   check=True, capture_output=True)
+    wheel = next((tmp_path / "wheel").glob("unimate_jax-*.whl"))
+    site = tmp_path / "site"
+    subprocess.run([*pip, "install", "--no-deps", "--target", str(site), str(wheel)], check=True,
+                   capture_output=True)
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    code = ("import unimate_jax, pathlib; from unimate_jax.eval import splits; "
+            "z = splits.load_split_config('zoo_heldout:tiny'); t = splits.load_split_config('truebones');"
+            "print(pathlib.Path(unimate_jax.__file__).parent); print(splits.split_names(), z.name, "
+            "tuple(z.held_out_families), z.motions, t.seed, len(t.skeletons))")
+    # the installed wheel first, the venv's packages (dependencies) after it; never the checkout
+    env = {"PATH": "/usr/bin:/bin", "PYTHONPATH": f"{site}:{sysconfig.get_paths()['purelib']}",
+           "PYTHONNOUSERSITE": "1", "HOME": str(tmp_path)}
+    run = subprocess.run([sys.executable, "-c", code], cwd=elsewhere, env=env, capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    where, figures = run.stdout.splitlines()
+    assert Path(where) == site / "unimate_jax"  # the wheel's copy, not the checkout's
+    assert figures == "['truebones', 'zoo_heldout'] zoo_heldout ('spider',) ('walk', 'stand_still') 10 7"

@@ -11,7 +11,7 @@ import pytest
 
 from unimate_jax import flow
 from unimate_jax.motion import FeatureStats
-from unimate_jax.model.batch import Batch, MotionBatch
+from unimate_jax.data.batch import Batch, MotionBatch
 from unimate_jax.model.tadit import TADiT, init_params
 from unimate_jax.model.toy import perturb_zero_params, toy_skeleton_batch
 from unimate_jax.rotations import matrix_to_rot6d

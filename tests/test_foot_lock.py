@@ -7,7 +7,7 @@ from unimate_jax import rotations as rot
 from unimate_jax.animation import Animation
 from unimate_jax.data import zoo
 from unimate_jax.errors import UnimateError
-from unimate_jax.eval import foot_contact_metrics, ground_height, rest_root_height
+from unimate_jax.metrics import foot_contact_metrics, ground_height, rest_root_height
 from unimate_jax.names import standardize
 from unimate_jax.post import FootLockError, contact_joints, foot_lock
 from unimate_jax.post.foot_lock import contact_segments

@@ -64,7 +64,7 @@ def test_decode_locks_feet_keeps_bones_and_lowers_skating(animator, sliding):
 def test_decode_leaves_held_entries_exact(animator, sliding):
     """Keyframes inside a contact segment and a leg held for the whole clip stay bit-identical;
     the other foot is still locked around them."""
-    from unimate_jax.eval.foot_contact import contact_joints
+    from unimate_jax.contact import contact_joints
     from unimate_jax.names import standardize
 
     skel = sliding.skeleton

@@ -128,7 +128,7 @@ def _assert_equal(a, b):
 
 
 def test_batch_shapes_masks_and_buckets(dataset):
-    from unimate_jax.model.batch import Batch
+    from unimate_jax.data.batch import Batch
     cfg = _config()
     ld = loader_lib.make_loader(dataset, cfg, seed=0)
     seen_buckets = set()

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from unimate_jax.errors import UnimateError
-from unimate_jax.model import batch as batch_lib
+from unimate_jax.data import batch as batch_lib
 from unimate_jax.model import config as config_lib
 from unimate_jax.model.attention import attention
 from unimate_jax.model.rope import LinearAngles, SignNetAngles, rotate

@@ -12,7 +12,7 @@ import optax
 import pytest
 
 from unimate_jax import flow
-from unimate_jax.model.batch import Batch, MotionBatch
+from unimate_jax.data.batch import Batch, MotionBatch
 from unimate_jax.model.tadit import TADiT, init_params
 from unimate_jax.model.toy import perturb_zero_params, toy_skeleton_batch
 from unimate_jax.rotations import axis_angle_to_matrix, matrix_to_rot6d
@@ -112,7 +112,7 @@ def test_known_values_are_kept_exactly(setup):
 def test_wrong_input_shapes_are_one_batch_error_before_tracing(setup):
     """`sample` checks its inputs on the host (model/batch.py), so a wrong shape names the field
     instead of failing inside the traced model; nothing is compiled for it."""
-    from unimate_jax.model.batch import BatchError
+    from unimate_jax.data.batch import BatchError
 
     cfg, params, _, sample, cond = setup
     skel = skeletons(cfg)

@@ -4,7 +4,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from unimate_jax.eval import text_consistency as tc
+from unimate_jax.metrics import text_consistency as tc
 
 
 # ------------------------------------------------------------------------------ prompts -> actions
@@ -43,9 +43,9 @@ def test_prompt_action_rules(prompt, action):
 
 
 def test_truebones_prompts_map_where_the_zoo_has_the_action():
-    from unimate_jax.config_loading import load_config
+    from unimate_jax.eval.configs import truebones
 
-    config = load_config(str(Path(__file__).resolve().parents[1] / "configs/eval/truebones.py"))
+    config = truebones.get_config()
     actions = [tc.prompt_action(p) for s in config.skeletons.values() for p in s.prompts]
     assert len(actions) == 58
     assert sum(a is None for a in actions) == 15  # eats, preens, strafes, bites left/right, ...

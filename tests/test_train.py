@@ -180,7 +180,7 @@ def test_metrics_writer_truncates_records_above_the_resumed_step(tmp_path):
 
 
 def _toy_batch(mc, b=2, t=4, j=5):
-    from unimate_jax.model.batch import Batch, MotionBatch
+    from unimate_jax.data.batch import Batch, MotionBatch
     from unimate_jax.model.toy import random_parents, toy_skeleton_batch
 
     skel = toy_skeleton_batch([random_parents(j, i) for i in range(b)], 16, mc)
@@ -251,7 +251,7 @@ def test_nan_guard_names_the_1_based_step_of_metrics_and_checkpoints():
 def test_first_batch_is_validated_against_the_model_config():
     """A pipeline whose batches disagree with the model (text width) stops with the field's
     name before the first step is compiled or run."""
-    from unimate_jax.model.batch import BatchError
+    from unimate_jax.data.batch import BatchError
     from unimate_jax.train import loop
 
     config = _loop_config()

@@ -262,7 +262,7 @@ def test_make_zoo_draws_styles_per_skeleton(tmp_path):
 def test_scripted_walks_plant_their_feet_and_travel_at_the_root_speed(family):
     """Stance feet stay put (the old sinusoidal swing skated on 0.8-1.0 of the near-ground frames;
     now at most 0.05 for walks and 0.1 for runs over 30 seeds), and the feet keep up with the root."""
-    from unimate_jax.eval import foot_contact as fc
+    from unimate_jax.metrics import foot_contact as fc
 
     speeds = {}
     for seed in range(3):
@@ -298,7 +298,7 @@ def test_scripted_walks_plant_their_feet_and_travel_at_the_root_speed(family):
 
 
 def test_zoo_quadruped_front_feet_are_contact_joints_unless_named_as_arms():
-    from unimate_jax.eval import foot_contact as fc
+    from unimate_jax.metrics import foot_contact as fc
 
     base = zoo.make_rig("quadruped", np.random.default_rng(0))
     for style, feet in ((None, 4), ("blender", 4), ("unreal", 4), ("truebones", 2), ("mixamo", 2)):

@@ -1,7 +1,11 @@
-"""Loading python configs by `path/to/config.py[:variant]` and applying `key=value` overrides.
+"""Loading python configs by `path/to/config.py[:variant]`, their variant strings, and overrides.
 
 As in big_vision: a config file defines `get_config(arg: str) -> ml_collections.ConfigDict`, and
-the part after the colon is passed as `arg` (comma-separated variant tokens).
+the part after the colon is passed as `arg`: comma-separated variant tokens, each `name` or
+`name=value`. Every config (model/train/data/mesh, curation, evaluation splits) reads its tokens
+with the one parser here, `apply_variants(config, arg, handlers)`: a table of
+`name -> handler(config, value_or_None)`, applied in order, and an unknown name is one
+`ConfigError` listing the valid ones.
 """
 from __future__ import annotations
 
@@ -9,11 +13,94 @@ import ast
 import hashlib
 import importlib.util
 import pathlib
-from typing import Iterable
+from typing import Callable, Iterable, Mapping
 
 from unimate_jax.errors import ConfigError, UnimateError
 
-__all__ = ["ConfigError", "load_config", "apply_overrides"]
+__all__ = ["ConfigError", "load_config", "apply_overrides", "parse_variants", "apply_variants", "int_arg",
+           "float_arg", "set_value", "set_int", "set_float"]
+
+Handler = Callable  # handler(config, value: str | None) -> None; value is None for a plain `name`
+
+
+def parse_variants(arg: str | None) -> list[tuple[str, str | None]]:
+    """"no_topo, frames=180" -> [("no_topo", None), ("frames", "180")]; empty tokens are skipped."""
+    out = []
+    for raw in (arg or "").split(","):
+        token = raw.strip()
+        if not token:
+            continue
+        name, sep, value = token.partition("=")
+        out.append((name.strip(), value if sep else None))
+    return out
+
+
+def apply_variants(config, arg: str | None, handlers: Mapping[str, Handler], *, what: str = "config"):
+    """Applies a comma-separated variant string to `config` in place (and returns it).
+
+    Args:
+      config: the config to edit.
+      arg: the variant string ("" leaves the config unchanged).
+      handlers: token name -> handler(config, value or None); plain tokens ignore the value.
+      what: the word naming the config in the error ("config", "curation", "zoo_heldout").
+    Raises:
+      ConfigError naming an unknown token and listing the valid ones (before any token is
+      applied, so a bad string changes nothing).
+    """
+    tokens = parse_variants(arg)
+    for name, _ in tokens:
+        if name not in handlers:
+            raise ConfigError(f"unknown {what} variant {name!r}; valid: {', '.join(sorted(handlers))}")
+    for name, value in tokens:
+        handlers[name](config, value)
+    return config
+
+
+def int_arg(token: str, arg) -> int:
+    """The integer after `token=` in a variant string."""
+    try:
+        return int(arg)
+    except (TypeError, ValueError):
+        raise ConfigError(f"variant {token}=N needs an integer, got {arg!r}") from None
+
+
+def float_arg(token: str, arg) -> float:
+    """The number after `token=` in a variant string."""
+    try:
+        return float(arg)
+    except (TypeError, ValueError):
+        raise ConfigError(f"variant {token}=X needs a number, got {arg!r}") from None
+
+
+def _node(config, path: str):
+    *parents, key = path.split(".")
+    for part in parents:
+        config = config[part]
+    return config, key
+
+
+def set_value(path: str, value) -> Handler:
+    """Handler of a plain token setting the dotted `path` ("model.use_graph_bias") to `value`."""
+    def handler(config, arg):
+        node, key = _node(config, path)
+        node[key] = value
+    return handler
+
+
+def set_int(path: str, token: str | None = None) -> Handler:
+    """Handler of `token=N` setting the dotted `path` to N (token defaults to the key's name)."""
+    def handler(config, arg):
+        node, key = _node(config, path)
+        node[key] = int_arg(token or key, arg)
+    return handler
+
+
+def set_float(path: str, token: str | None = None) -> Handler:
+    """Handler of `token=X` setting the dotted `path` to the number X."""
+    def handler(config, arg):
+        node, key = _node(config, path)
+        node[key] = float_arg(token or key, arg)
+    return handler
 
 
 def load_config(spec: str):

@@ -74,7 +74,7 @@ def loss_fn(params, apply_fn, batch, rng, config, stats=None):
 
     Args:
       params: model params; apply_fn: `TADiT.apply`.
-      batch: `unimate_jax.model.batch.Batch` (skeleton + motion).
+      batch: `unimate_jax.data.batch.Batch` (skeleton + motion).
       rng: key for tau, x0 and the CFG text dropout.
       config: full config (uses config.flow).
       stats: `motion.FeatureStats` to de-normalise the 6-D channels before the geodesic term

@@ -12,7 +12,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from unimate_jax.model.batch import BatchError, validate_sampler_inputs
+from unimate_jax.data.batch import BatchError, validate_sampler_inputs
 
 
 def make_sampler(model, config, compiler_options=None):

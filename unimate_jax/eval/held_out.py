@@ -41,7 +41,7 @@ def control_table(animator, rigs, *, samples: int = 2, steps=None, cfg=None, see
     Every rig, prompt and sample goes through one `Animator.generate` call (grouped by joint
     bucket into batched sampler calls).
     """
-    from unimate_jax.animate import Request
+    from unimate_jax.inference.request import Request
     from unimate_jax.eval.control import control_figures
 
     prepared = [animator.prepare(r.skeleton) for r in rigs]

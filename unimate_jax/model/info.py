@@ -29,7 +29,7 @@ def forward_flops(model, params, inputs) -> float:
 
 def model_info(config, batch: int = 1, frames: int | None = None, joints: int | None = None) -> dict:
     """dict(params=int, flops=float, batch, frames, joints) for config.model."""
-    from unimate_jax.model.batch import joint_bucket
+    from unimate_jax.data.batch import joint_bucket
     from unimate_jax.model.tadit import TADiT, example_inputs, param_shapes
 
     mc = config.model

@@ -18,7 +18,7 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
-from unimate_jax.model.batch import SkeletonBatch
+from unimate_jax.data.batch import SkeletonBatch
 from unimate_jax.model.blocks import ACT, MultiHeadAttention, TADiTBlock
 from unimate_jax.model.conditioning import (AdaLNModulation, TextConditioner, TimestepEmbedder,
                                             TopologyConditioner, modulate)

@@ -5,7 +5,7 @@ from typing import Sequence
 
 import numpy as np
 
-from unimate_jax.model.batch import SkeletonBatch, build_skeleton_batch
+from unimate_jax.data.batch import SkeletonBatch, build_skeleton_batch
 from unimate_jax.skeleton import Descriptors, Skeleton
 
 

@@ -234,7 +234,7 @@ def _run_steps(config, run: Setup, state, batches, start: int, steps: int, ckpt,
             # Host-side shape/dtype checks of the first batch (cheap, numpy only): a data
             # pipeline that disagrees with the model config fails with the field's name here,
             # not with an XLA shape error from inside the compiled step.
-            from unimate_jax.model.batch import validate
+            from unimate_jax.data.batch import validate
             validate(local, config)
         batch = shd.global_batch_from_local(local, run.mesh)
         if fn is None:  # one jitted function; its cache holds one executable per joint bucket

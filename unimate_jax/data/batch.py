@@ -11,14 +11,11 @@ from typing import Sequence
 import numpy as np
 from flax import struct
 
-from unimate_jax.errors import UnimateError
-from unimate_jax.model.config import DEFAULT_JOINT_BUCKETS
+from unimate_jax.data.buckets import DEFAULT_JOINT_BUCKETS, BatchError, joint_bucket
 from unimate_jax.skeleton import REL_PAD, Descriptors
 
-
-
-class BatchError(UnimateError, ValueError):
-    """A batch with a wrong shape or dtype, or a skeleton that fits no joint bucket."""
+__all__ = ["DEFAULT_JOINT_BUCKETS", "BatchError", "joint_bucket", "SkeletonBatch", "MotionBatch", "Batch",
+           "build_skeleton_batch", "validate", "validate_skeleton", "validate_motion", "validate_sampler_inputs"]
 
 
 @struct.dataclass
@@ -71,15 +68,6 @@ class Batch:
 
     skeleton: SkeletonBatch
     motion: MotionBatch
-
-
-def joint_bucket(num_joints: int, buckets: Sequence[int] = DEFAULT_JOINT_BUCKETS) -> int:
-    """The smallest bucket >= num_joints (one compiled shape per bucket)."""
-    for b in sorted(buckets):
-        if num_joints <= b:
-            return int(b)
-    raise BatchError(f"skeleton has {num_joints} joints, more than the largest joint bucket "
-                     f"{max(buckets)}; prune it or raise model.joint_buckets")
 
 
 def build_skeleton_batch(descriptors_list: Sequence[Descriptors],

@@ -21,6 +21,8 @@ import dataclasses
 
 import numpy as np
 
+from unimate_jax import kinematics
+
 
 @dataclasses.dataclass(frozen=True)
 class ControlFigures:
@@ -51,8 +53,6 @@ def body_height(skeleton) -> float:
 
 def control_figures(animation) -> ControlFigures:
     """The figures of one `Animation` (module docstring), lengths in body heights."""
-    from unimate_jax import kinematics
-
     skel = animation.skeleton
     finite = bool(np.isfinite(animation.rotations).all() and np.isfinite(animation.root_positions).all())
     if not finite:

@@ -22,6 +22,7 @@ import warnings
 from typing import Mapping
 
 import numpy as np
+import scipy.linalg
 
 from unimate_jax.errors import UnimateError
 
@@ -54,8 +55,6 @@ def frechet_distance_from_stats(mu_a, sigma_a, mu_b, sigma_b, eps: float = 1e-6)
     Returns:
       the distance (>= 0; rounding below zero is clamped).
     """
-    import scipy.linalg
-
     mu_a, mu_b = np.atleast_1d(np.asarray(mu_a, np.float64)), np.atleast_1d(np.asarray(mu_b, np.float64))
     sigma_a = np.atleast_2d(np.asarray(sigma_a, np.float64))
     sigma_b = np.atleast_2d(np.asarray(sigma_b, np.float64))
