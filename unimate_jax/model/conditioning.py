@@ -32,12 +32,17 @@ def timestep_embedding(tau, dim: int, max_period: float = 10000.0, scale: float 
 
 
 class TimestepEmbedder(nn.Module):
+    """c_tau = MLP(PE(scale * tau)) with a `freq_dim`-wide PE (0 -> d_model)."""
+
     d_model: int
     dtype: Dtype = jnp.float32
+    freq_dim: int = 0
+    scale: float = 1000.0
 
     @nn.compact
     def __call__(self, tau):
-        return MLP(self.d_model, dtype=self.dtype, name="mlp")(timestep_embedding(tau, self.d_model))
+        pe = timestep_embedding(tau, self.freq_dim or self.d_model, scale=self.scale)
+        return MLP(self.d_model, dtype=self.dtype, name="mlp")(pe)
 
 
 class TextConditioner(nn.Module):
@@ -49,9 +54,12 @@ class TextConditioner(nn.Module):
 
     d_model: int
     dtype: Dtype = jnp.float32
+    null_style: str = "learned"   # "learned" | "zero" | "learned_raw" (see model/options.py)
 
     @nn.compact
     def __call__(self, text_tokens, text_mask, drop_text):
+        if self.null_style != "learned":
+            return self._raw_null(text_tokens, text_mask, drop_text)
         tokens = dense(self.d_model, (None, "embed"), name="proj", dtype=self.dtype)(text_tokens)
         null = self.param("null", nn.with_logical_partitioning(
             nn.initializers.normal(stddev=0.02), ("embed",)), (self.d_model,), jnp.float32)
@@ -63,6 +71,26 @@ class TextConditioner(nn.Module):
         tokens = jnp.where(drop[..., None], null.astype(tokens.dtype), tokens)
         mask = jnp.where(drop, first[None, :], text_mask)
         return c_text, tokens, mask
+
+    def _raw_null(self, text_tokens, text_mask, drop_text):
+        """The null text in the encoder's space: a dropped row's first raw token becomes zeros
+        ("zero") or a learned raw vector ("learned_raw") and is its only valid token; then the
+        projection (so a zeroed pooled vector still contributes the projection's bias)."""
+        raw_dim = text_tokens.shape[-1]
+        if self.null_style == "zero":
+            null = jnp.zeros((raw_dim,), text_tokens.dtype)
+        else:
+            null = self.param("null_raw", nn.with_logical_partitioning(
+                nn.initializers.normal(stddev=raw_dim ** -0.5), (None,)), (raw_dim,), jnp.float32)
+        drop = drop_text[:, None]
+        first = jnp.arange(text_tokens.shape[1]) == 0
+        head = jnp.where(drop, null.astype(text_tokens.dtype)[None, :], text_tokens[:, 0])
+        raw = jnp.concatenate([head[:, None], text_tokens[:, 1:]], axis=1)
+        mask = jnp.where(drop, first[None, :], text_mask)
+        tokens = dense(self.d_model, (None, "embed"), name="proj", dtype=self.dtype)(raw)
+        w = mask.astype(jnp.float32)[..., None]
+        pooled = (tokens.astype(jnp.float32) * w).sum(1) / jnp.maximum(w.sum(1), 1.0)
+        return pooled, tokens, mask
 
 
 class TopologyConditioner(nn.Module):
@@ -93,9 +121,12 @@ class AdaLNModulation(nn.Module):
     d_model: int
     count: int = 3
     dtype: Dtype = jnp.float32
+    act: str = "none"   # "silu": W_c silu(c), as DiT and the released checkpoints
 
     @nn.compact
     def __call__(self, c):
+        if self.act == "silu":
+            c = nn.silu(c)
         out = dense((self.count, self.d_model), ("embed", None, "mlp"), name="W_c",
                     dtype=self.dtype, zero=True)(c)
         return tuple(out[:, i] for i in range(self.count))

@@ -11,11 +11,12 @@ from typing import Callable, Mapping
 
 import ml_collections
 
+from unimate_jax import config_loading
+from unimate_jax.config_loading import int_arg, set_float, set_int, set_value  # noqa: F401 (handlers)
+from unimate_jax.data.buckets import DEFAULT_JOINT_BUCKETS
+from unimate_jax.model.options import add_defaults, validate_options
 from unimate_jax.errors import ConfigError  # re-exported: `model.config.ConfigError` is the same class
 
-# Multiples of 8 up to 64, then of 16: a 41-joint rig runs at 48 joints (not 64), at most 15
-# padded joints above 64, and never more than 12 compiled shapes per (batch, frames).
-DEFAULT_JOINT_BUCKETS = (8, 16, 24, 32, 40, 48, 56, 64, 80, 96, 112, 128)
 
 
 def model_config(**overrides) -> ml_collections.ConfigDict:
@@ -45,6 +46,7 @@ def model_config(**overrides) -> ml_collections.ConfigDict:
     m.text_conditioning = "pooled_adaln"    # "pooled_adaln" | "cross_attention"
     m.attention_impl = "xla"                # "xla" | "fused"
     m.dtype = "float32"                     # compute dtype; params are always float32
+    add_defaults(m)                         # release-architecture options (model/options.py)
     for k, v in overrides.items():
         if k not in m:
             raise ConfigError(f"unknown model config key {k!r}")
@@ -79,39 +81,9 @@ def base_config(**model_overrides) -> ml_collections.ConfigDict:
     return config
 
 
-def _set(path: str, value) -> Callable:
-    def handler(config, arg):
-        section, key = path.split(".")
-        config[section][key] = value
-    return handler
-
-
-def int_arg(token: str, arg) -> int:
-    """The integer after `token=` in a variant string (every section's N-valued tokens use it)."""
-    try:
-        return int(arg)
-    except (TypeError, ValueError):
-        raise ConfigError(f"variant {token}=N needs an integer, got {arg!r}") from None
-
-
-def set_int(path: str, token: str | None = None) -> Callable:
-    """Handler of `token=N` setting "section.key" = N (token defaults to the key's name)."""
-    section, key = path.split(".")
-
-    def handler(config, arg):
-        config[section][key] = int_arg(token or key, arg)
-    return handler
-
-
-def _float(path: str) -> Callable:
-    def handler(config, arg):
-        try:
-            value = float(arg)
-        except (TypeError, ValueError):
-            raise ConfigError(f"variant needs a number after '=', got {arg!r}") from None
-        section, key = path.split(".")
-        config[section][key] = value
-    return handler
+def _minilm(config, arg):
+    """minilm: text and joint-name widths of the packaged all-MiniLM-L6-v2 (384)."""
+    config.model.text_dim = config.model.name_dim = 384
 
 
 def _frames(config, arg):
@@ -124,19 +96,19 @@ def _frames(config, arg):
 
 # token -> handler(config, value_after_equals_or_None). Plain tokens ignore the value.
 MODEL_VARIANTS: dict[str, Callable] = {
-    "no_graph_bias": _set("model.use_graph_bias", False),
-    "no_spec_rope": _set("model.use_spec_rope", False),
-    "linear_rope": _set("model.spec_rope_backend", "linear"),
-    "no_topo": _set("model.use_topo_conditioner", False),
-    "no_names": _set("model.use_name_embedding", False),
-    "cross_attention": _set("model.text_conditioning", "cross_attention"),
-    "fused": _set("model.attention_impl", "fused"),
-    "bf16": _set("model.dtype", "bfloat16"),
-    "minilm": lambda c, a: (c.model.__setitem__("text_dim", 384), c.model.__setitem__("name_dim", 384)),
+    "no_graph_bias": set_value("model.use_graph_bias", False),
+    "no_spec_rope": set_value("model.use_spec_rope", False),
+    "linear_rope": set_value("model.spec_rope_backend", "linear"),
+    "no_topo": set_value("model.use_topo_conditioner", False),
+    "no_names": set_value("model.use_name_embedding", False),
+    "cross_attention": set_value("model.text_conditioning", "cross_attention"),
+    "fused": set_value("model.attention_impl", "fused"),
+    "bf16": set_value("model.dtype", "bfloat16"),
+    "minilm": _minilm,
     "frames": _frames,
     "blocks": set_int("model.num_blocks", "blocks"),
     "steps": set_int("sampling.num_steps", "steps"),
-    "cfg": _float("sampling.cfg_scale"),
+    "cfg": set_float("sampling.cfg_scale", "cfg"),
 }
 
 
@@ -153,14 +125,7 @@ def apply_variants(config: ml_collections.ConfigDict, arg: str,
     """
     table = dict(MODEL_VARIANTS)
     table.update(handlers or {})
-    for raw in (arg or "").split(","):
-        token = raw.strip()
-        if not token:
-            continue
-        name, _, value = token.partition("=")
-        if name not in table:
-            raise ConfigError(f"unknown config variant {name!r}; valid: {', '.join(sorted(table))}")
-        table[name](config, value if "=" in token else None)
+    config_loading.apply_variants(config, arg, table)
     validate_model_config(config.model)
     return config
 
@@ -180,3 +145,4 @@ def validate_model_config(m: ml_collections.ConfigDict) -> None:
         raise ConfigError(f"per-head dim {m.d_model // m.num_heads} must be even for RoPE")
     if m.num_frames < 1 or m.num_blocks < 1:
         raise ConfigError("model.num_frames and model.num_blocks must be >= 1")
+    validate_options(m)

@@ -1,6 +1,6 @@
 """The model fingerprint: hashes of the parameter tree and of the model config that shapes it.
 
-Training workdirs (`train.checkpoint`) and model files (`model_file`) store one, so that a run
+Training workdirs (`train.checkpoint`) and model files (`inference.model_file`) store one, so that a run
 never resumes another model's checkpoints and a model file is refused when its parameters do not
 match its config. numpy/JAX only (no Orbax), so loading a model file stays light.
 """
@@ -11,6 +11,7 @@ import json
 import jax
 
 from unimate_jax.fileio import json_hash
+from unimate_jax.model.options import OPTIONS, shape_items
 
 # Model-config keys that change how the model computes, not which parameters it has or what
 # they mean, so a workdir resumes across them: compute dtype, attention kernel, the padding
@@ -27,7 +28,9 @@ def _json_model(model_config) -> dict:
 
 def shape_config(model_config) -> dict:
     """The model-config entries that shape the parameters: all but COMPUTE_ONLY_KEYS."""
-    return {k: v for k, v in _json_model(model_config).items() if k not in COMPUTE_ONLY_KEYS}
+    # Options at their default are left out, so configs from before they existed hash the same.
+    return {k: v for k, v in shape_items(_json_model(model_config)).items()
+            if k not in COMPUTE_ONLY_KEYS}
 
 
 def fingerprint(model_config, abstract_params) -> dict:
@@ -47,23 +50,15 @@ def fingerprint(model_config, abstract_params) -> dict:
 
 
 def stored_shape_hash(found: dict) -> str | None:
-    """The shape-config hash of a stored fingerprint, also for the older format.
-
-    Fingerprints written before `shape_config_hash` existed hold `config_hash` (over the whole
-    model config, compute-only keys included: not compared, else bf16 could never resume) and
-    `model_config`, from which the shape hash is recomputed.
-    """
-    if found.get("shape_config_hash"):
-        return found["shape_config_hash"]
-    if isinstance(found.get("model_config"), dict):
-        return json_hash(shape_config(found["model_config"]))
-    return None
+    """The shape-config hash of a stored fingerprint (None when it has none)."""
+    return found.get("shape_config_hash") or None
 
 
 def differing_keys(found: dict, expected: dict) -> str:
     old, new = found.get("model_config"), expected.get("model_config")
     if not isinstance(old, dict) or not isinstance(new, dict):
         return ""
+    get = lambda d, k: d.get(k, OPTIONS[k][0] if k in OPTIONS else None)
     keys = sorted(k for k in set(old) | set(new)
-                  if k not in COMPUTE_ONLY_KEYS and old.get(k) != new.get(k))
-    return f": {', '.join(f'{k} {old.get(k)!r} -> {new.get(k)!r}' for k in keys)}" if keys else ""
+                  if k not in COMPUTE_ONLY_KEYS and get(old, k) != get(new, k))
+    return f": {', '.join(f'{k} {get(old, k)!r} -> {get(new, k)!r}' for k in keys)}" if keys else ""

@@ -14,7 +14,7 @@ import flax.linen as nn
 import jax.numpy as jnp
 
 
-def rotate(x, angles):
+def rotate(x, angles, pairing: str = "interleaved"):
     """Applies the block-diagonal RoPE rotation.
 
     Args:
@@ -26,12 +26,40 @@ def rotate(x, angles):
     form, XLA on CPU ran QK-norm + RoPE 1.9x slower (`bench_sampling.py` breakdown). The tables
     are angle-sized and loop-invariant in the sampler.
     """
+    if pairing == "half":
+        return rotate_half(x, angles)
     c, s = jnp.cos(angles), jnp.sin(angles)
     table = lambda a, b: jnp.stack([a, b], axis=-1).reshape(angles.shape[:-1] + (-1,))[..., None, :, :]
     cos, sin = table(c, c).astype(x.dtype), table(s, -s).astype(x.dtype)
     pairs = x.reshape(x.shape[:-1] + (-1, 2))
     swapped = pairs[..., ::-1].reshape(x.shape)  # (x1, x0) in each channel pair
     return cos * x + sin * swapped
+
+
+def rotate_half(x, angles):
+    """RoPE with channel n paired with n + Dh/2 (the released checkpoints' convention).
+
+    y = x * (cos, cos) + (-x_hi, x_lo) * (sin, sin): pair (x_n, x_{n+Dh/2}) turns by +theta_n,
+    the opposite sense of `rotate`'s pairs; both give scores that depend on angle differences.
+    """
+    c, s = jnp.cos(angles)[..., None, :, :], jnp.sin(angles)[..., None, :, :]
+    half = x.shape[-1] // 2
+    lo, hi = x[..., :half].astype(jnp.float32), x[..., half:].astype(jnp.float32)
+    return jnp.concatenate([lo * c - hi * s, hi * c + lo * s], axis=-1).astype(x.dtype)
+
+
+def rotate_segments(x, segments, pairing: str = "interleaved"):
+    """Rotates consecutive channel blocks of x, each by its own angles.
+
+    `segments` is a tuple of (..., L, n_i) angle arrays; block i has 2 n_i channels (the full
+    attention layout gives the first block to Spec-RoPE and the second to temporal RoPE).
+    """
+    out, start = [], 0
+    for ang in segments:
+        width = 2 * ang.shape[-1]
+        out.append(rotate(x[..., start:start + width], ang, pairing))
+        start += width
+    return jnp.concatenate(out + [x[..., start:]], axis=-1)
 
 
 def temporal_angles(num_positions: int, head_dim: int, base: float = 10000.0):
@@ -45,21 +73,25 @@ class SignNetAngles(nn.Module):
 
     head_dim: int
     hidden: int = 32
+    activation: str = "silu"   # "silu" | "gelu" (exact, erf form)
+    rho_hidden: int = 0        # width of MLP_ang's hidden layer; 0 -> 2 * hidden
 
     @nn.compact
     def __call__(self, eigvecs):
+        act = nn.silu if self.activation == "silu" else (lambda v: nn.gelu(v, approximate=False))
+
         def mlp_sym(u):  # shared across the m eigenvectors and both signs
             h = nn.Dense(self.hidden, name="sym_in",
                          kernel_init=nn.with_logical_partitioning(nn.initializers.lecun_normal(), (None, None)))(u)
-            h = nn.silu(h)
+            h = act(h)
             return nn.Dense(self.hidden, name="sym_out",
                             kernel_init=nn.with_logical_partitioning(nn.initializers.lecun_normal(), (None, None)))(h)
 
         u = eigvecs.astype(jnp.float32)[..., None]                      # (B, J, m, 1)
         phi = mlp_sym(jnp.stack([u, -u])).sum(0)                        # (B, J, m, hidden)
         phi = phi.reshape(phi.shape[:-2] + (-1,))
-        h = nn.silu(nn.Dense(self.hidden * 2, name="ang_in",
-                             kernel_init=nn.with_logical_partitioning(nn.initializers.lecun_normal(), (None, None)))(phi))
+        h = act(nn.Dense(self.rho_hidden or self.hidden * 2, name="ang_in",
+                         kernel_init=nn.with_logical_partitioning(nn.initializers.lecun_normal(), (None, None)))(phi))
         return nn.Dense(self.head_dim // 2, name="ang_out",
                         kernel_init=nn.with_logical_partitioning(nn.initializers.lecun_normal(), (None, None)))(h)
 
@@ -78,10 +110,11 @@ class LinearAngles(nn.Module):
         return eigvecs.astype(jnp.float32) @ w
 
 
-def spec_rope_angles(backend: str, head_dim: int, hidden: int = 32, name: str = "spec_rope") -> nn.Module:
-    """The Spec-RoPE angle module for `backend` ("signnet" | "linear")."""
+def spec_rope_angles(backend: str, head_dim: int, hidden: int = 32, name: str = "spec_rope",
+                     activation: str = "silu", rho_hidden: int = 0) -> nn.Module:
+    """The Spec-RoPE angle module for `backend` ("signnet" | "linear"): head_dim / 2 angles."""
     if backend == "signnet":
-        return SignNetAngles(head_dim, hidden, name=name)
+        return SignNetAngles(head_dim, hidden, activation, rho_hidden, name=name)
     if backend == "linear":
         return LinearAngles(head_dim, name=name)
     raise ValueError(f"spec_rope_backend {backend!r}; expected 'signnet' or 'linear'")

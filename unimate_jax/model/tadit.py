@@ -19,10 +19,11 @@ import jax
 import jax.numpy as jnp
 
 from unimate_jax.data.batch import SkeletonBatch
-from unimate_jax.model.blocks import ACT, MultiHeadAttention, TADiTBlock
+from unimate_jax.model.blocks import ACT, AttentionPool, MultiHeadAttention, TADiTBlock
 from unimate_jax.model.conditioning import (AdaLNModulation, TextConditioner, TimestepEmbedder,
                                             TopologyConditioner, modulate)
 from unimate_jax.model.layers import MLP, RMSNorm, dense
+from unimate_jax.model.options import option
 from unimate_jax.model.rope import spec_rope_angles, temporal_angles
 
 DTYPES = {"float32": jnp.float32, "bfloat16": jnp.bfloat16}
@@ -52,33 +53,58 @@ class TADiT(nn.Module):
         root_mask = skel.root_mask.astype(bool)
 
         # ---- tokens
-        p_j = MLP(d, dtype=dt, name="mlp_jt")(skel.rest_positions.astype(dt))
+        rest = skel.rest_positions.astype(dt)
+        p_j = MLP(d, dtype=dt, name="mlp_jt")(rest)
         p_pa = MLP(d, dtype=dt, name="mlp_pa")(skel.parent_rest_positions.astype(dt))
         skel_tokens = MLP(d, dtype=dt, in_axis="embed", name="mlp_fuse")(jnp.concatenate([p_j, p_pa], -1))
+        root_rows = root_mask[:, :, None]
+        if option(cfg, "root_embedders"):
+            # The root has no parent: its own MLP on its rest vector, no fusion.
+            skel_tokens = jnp.where(root_rows, MLP(d, dtype=dt, name="mlp_root_rest")(rest), skel_tokens)
         depth_emb = nn.Embed(cfg.max_depth + 1, d, dtype=dt, param_dtype=jnp.float32, name="E_depth",
                              embedding_init=nn.with_logical_partitioning(
                                  nn.initializers.normal(stddev=0.02), ("table", "embed")))
         per_joint = depth_emb(jnp.clip(skel.depths, 0, cfg.max_depth))          # (B, J, d)
         if cfg.use_name_embedding:
             per_joint = per_joint + dense(d, (None, "embed"), name="E_name", dtype=dt)(skel.name_emb.astype(dt))
-        motion = MLP(d, dtype=dt, name="mlp_motion")(x_tau.astype(dt)) + per_joint[:, None]
-        z = jnp.concatenate([skel_tokens[:, None], motion], axis=1)             # (B, T+1, J, d)
+        motion = MLP(d, dtype=dt, name="mlp_motion")(x_tau.astype(dt))
+        if option(cfg, "root_embedders"):
+            motion = jnp.where(root_rows[:, None], MLP(d, dtype=dt, name="mlp_root_motion")(x_tau.astype(dt)),
+                               motion)
+        motion = motion + per_joint[:, None]
+        skel_row = skel_tokens + per_joint if option(cfg, "embed_skeleton_row") else skel_tokens
+        z = jnp.concatenate([skel_row[:, None], motion], axis=1)                # (B, T+1, J, d)
         z = nn.with_logical_constraint(z, ACT)
 
         # ---- global condition c = c_tau + c_text + c_topo
-        c = TimestepEmbedder(d, dt, name="t_embed")(tau).astype(jnp.float32)
-        c_text, text_ctx, ctx_mask = TextConditioner(d, dt, name="text")(
+        c = TimestepEmbedder(d, dt, option(cfg, "time_freq_dim"), option(cfg, "time_scale"),
+                             name="t_embed")(tau).astype(jnp.float32)
+        c_text, text_ctx, ctx_mask = TextConditioner(d, dt, option(cfg, "text_null"), name="text")(
             text_tokens.astype(dt), text_mask.astype(bool), drop_text.astype(bool))
-        c = c + c_text
+        if option(cfg, "text_adaln"):
+            c = c + c_text
         if cfg.use_topo_conditioner:
-            c = c + TopologyConditioner(d, cfg.n_q, dt, name="topo")(skel_tokens, joint_mask)
+            pool = (AttentionPool(d, cfg.n_q, dtype=dt, name="topo") if option(cfg, "topo_style") == "pma"
+                    else TopologyConditioner(d, cfg.n_q, dt, name="topo"))
+            c = c + pool(skel_tokens, joint_mask)
 
         # ---- positions: Spec-RoPE angles on joints (shared by all blocks), 1-D RoPE on frames
+        full = option(cfg, "attention_layout") == "full"
+        # The full layout splits each head: first half Spec-RoPE, second half temporal RoPE.
+        rope_dim = hd // 2 if full else hd
         joint_angles = None
         if cfg.use_spec_rope:
-            joint_angles = spec_rope_angles(cfg.spec_rope_backend, hd, cfg.signnet_hidden)(skel.eigvecs)
-        time_angles = temporal_angles(t + 1, hd, cfg.rope_base)
+            joint_angles = spec_rope_angles(cfg.spec_rope_backend, rope_dim, cfg.signnet_hidden,
+                                            activation=option(cfg, "signnet_activation"),
+                                            rho_hidden=option(cfg, "signnet_rho_hidden"))(skel.eigvecs)
+        time_angles = temporal_angles(t + 1, rope_dim, cfg.rope_base)
         frame_valid = jnp.concatenate([jnp.ones((b, 1), bool), frame_mask.astype(bool)], axis=1)
+        if full:  # per-token angle blocks over the flattened (frame, joint) axis
+            n = rope_dim // 2
+            tok_time = jnp.broadcast_to(time_angles[:, None], (t + 1, j, n)).reshape(1, -1, n)
+            # Without Spec-RoPE the first half of each head is left unrotated.
+            tok_joint = jnp.zeros((b, 1, j, n)) if joint_angles is None else joint_angles[:, None]
+            joint_angles = (jnp.broadcast_to(tok_joint, (b, t + 1, j, n)).reshape(b, -1, n), tok_time)
 
         for i in range(cfg.num_blocks):
             z = TADiTBlock(cfg, dt, name=f"block_{i}")(
@@ -88,6 +114,20 @@ class TADiT(nn.Module):
         # ---- output head. The skeleton slot is dropped first: decoding it and discarding the
         # result (the paper's order) gives the same output for more work.
         z = z[:, 1:]
+        if option(cfg, "head_style") == "shared":
+            out = self._shared_head(z, c, root_mask, joint_mask, dt)
+        else:
+            out = self._paper_head(z, c, root_mask, joint_mask, dt, return_attention)
+        out = out.astype(jnp.float32)
+        if not option(cfg, "zero_padded_outputs"):
+            return out
+        valid = frame_mask.astype(bool)[:, :, None] & joint_mask[:, None, :]
+        return jnp.where(valid[..., None], out, 0.0)
+
+    def _paper_head(self, z, c, root_mask, joint_mask, dt, return_attention):
+        """Paper head: root cross-attention (QK-norm, num_heads), then per-decoder AdaLN + MLP."""
+        cfg = self.config
+        d = cfg.d_model
         hn = RMSNorm(name="head_norm")(z)
         root_tok = jnp.einsum("bfjd,bj->bfd", hn, root_mask.astype(hn.dtype))[:, :, None]
         nonroot = joint_mask & ~root_mask
@@ -104,10 +144,25 @@ class TADiT(nn.Module):
             return MLP(cfg.feature_dim, hidden=d, dtype=dt, in_axis="embed", zero_out=True,
                        name=f"{name}_decoder")(x)
 
-        out = jnp.where(root_mask[:, None, :, None], decoder("root"), decoder("joint"))
-        out = out.astype(jnp.float32)
-        valid = frame_mask.astype(bool)[:, :, None] & joint_mask[:, None, :]
-        return jnp.where(valid[..., None], out, 0.0)
+        return jnp.where(root_mask[:, None, :, None], decoder("root"), decoder("joint"))
+
+    def _shared_head(self, z, c, root_mask, joint_mask, dt):
+        """Released head: one modulation of RMSNorm(z) for every token, then the root row adds a
+        4-head cross-attention over the non-root joints of its frame (RMSNormed queries and keys,
+        the modulated tokens as values), then separate root / joint MLPs. z (B, T, J, d)."""
+        cfg = self.config
+        d = cfg.d_model
+        shift, scale = AdaLNModulation(d, 2, dt, act=option(cfg, "adaln_act"), name="head_adaln")(c)
+        h = modulate(RMSNorm(name="head_norm")(z), shift, scale)
+        root_tok = jnp.einsum("bfjd,bj->bfd", h, root_mask.astype(h.dtype))[:, :, None]
+        nonroot = joint_mask & ~root_mask
+        ca = MultiHeadAttention(4, d, impl=cfg.attention_impl, dtype=dt, zero_out=True, qk_norm=False,
+                                name="root_cross_attn")(
+            RMSNorm(name="root_norm_q")(root_tok), RMSNorm(name="root_norm_kv")(h),
+            mask=nonroot[:, None, None, None, :], x_v=h)
+        h = h + jnp.where(root_mask[:, None, :, None], ca, 0).astype(h.dtype)
+        mlp = lambda name: MLP(cfg.feature_dim, hidden=d, dtype=dt, in_axis="embed", zero_out=True, name=name)
+        return jnp.where(root_mask[:, None, :, None], mlp("root_decoder")(h), mlp("joint_decoder")(h))
 
 
 def example_inputs(model_config, batch: int = 1, frames: int | None = None,

@@ -6,6 +6,7 @@ from typing import Sequence
 import numpy as np
 
 from unimate_jax.data.batch import SkeletonBatch, build_skeleton_batch
+from unimate_jax.model.options import option
 from unimate_jax.skeleton import Descriptors, Skeleton
 
 
@@ -49,6 +50,10 @@ def toy_inputs(model_config, batch: int = 1, frames: int | None = None, joints: 
     jn = joints or min(model_config.joint_buckets)
     rng = np.random.default_rng(seed)
     sb = toy_skeleton_batch([random_parents(jn, seed + i) for i in range(batch)], jn, model_config, seed)
+    rest_dim = option(model_config, "rest_dim")
+    if rest_dim != 3:  # a wider rest vector (the released 12-channel rest frame): random values
+        wide = lambda: rng.normal(size=(batch, jn, rest_dim)).astype(np.float32)
+        sb = sb.replace(rest_positions=wide(), parent_rest_positions=wide())
     x = rng.normal(size=(batch, t, jn, model_config.feature_dim)).astype(np.float32)
     tau = rng.uniform(size=(batch,)).astype(np.float32)
     text = rng.normal(size=(batch, text_len, model_config.text_dim)).astype(np.float32)
