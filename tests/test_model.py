@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib.util
 from pathlib import Path
+from types import SimpleNamespace
 
 import jax
 import jax.numpy as jnp
@@ -371,3 +372,62 @@ def test_config_variants(cfg):
             c.model.dtype, c.model.text_conditioning) == (False, "linear", 180, "bfloat16", "cross_attention")
     with pytest.raises(config_lib.ConfigError, match="frames=N needs an integer"):
         load_tiny("frames=abc")
+
+
+# The released checkpoints' architecture options (model/options.py), on the tiny widths.
+RELEASE = dict(rope_pairing="half", swiglu_bias=True, norm_weights=True, adaln_act="silu",
+               signnet_activation="gelu", signnet_rho_hidden=8, graph_bias_style="scaled",
+               num_relations=6, max_hops=5, time_freq_dim=32, time_scale=1.0, text_null="zero",
+               topo_style="pma", root_embedders=True, embed_skeleton_row=True, head_style="shared",
+               zero_padded_outputs=False)
+FULL = dict(RELEASE, attention_layout="full", use_graph_bias=False, text_conditioning="cross_attention",
+            text_null="learned_raw", text_adaln=False, text_attn_gated=False)
+
+
+@pytest.fixture(scope="session", params=["factored", "full"])
+def release(request, cfg):
+    mc = cfg.model.copy_and_resolve_references()
+    mc.update(RELEASE if request.param == "factored" else FULL)
+    config_lib.validate_model_config(mc)
+    m = TADiT(mc)
+    return mc, perturb_zero_params(init_params(m, jax.random.key(2))), fast_jit(m.apply)
+
+
+def test_release_options_keep_the_model_properties(release):
+    """Padding, joint relabelling (root moved too) and CFG behave as in the paper model."""
+    mc, p, fn = release
+    small = make_inputs(SimpleNamespace(model=mc), bucket=8, frames=6)
+    out = run(fn, p, small)
+    assert np.all(np.isfinite(out))
+    # Padded outputs are left as computed (zero_padded_outputs=False) ...
+    assert np.abs(out[0, :, 5:]).max() > 1e-3
+    # ... and padded joints and frames change nothing on the valid ones.
+    big = make_inputs(SimpleNamespace(model=mc), bucket=16, frames=9, valid_frames=6)
+    big["x"][:, :6, :8] = np.where(small["skel"].joint_mask[:, None, :, None], small["x"], big["x"][:, :6, :8])
+    out_big = run(fn, p, big)
+    for i, n in enumerate((5, 7)):
+        np.testing.assert_allclose(out_big[i, :6, :n], out[i, :, :n], atol=1e-5, rtol=1e-4)
+    inp = make_inputs(SimpleNamespace(model=mc), parents_list=(PARENTS_7, PARENTS_7), pad_noise=False)
+    perm = np.array([3, 6, 0, 1, 5, 2, 4, 7])
+    base = run(fn, p, inp)
+    np.testing.assert_allclose(run(fn, p, _permute(inp, perm))[:, :, :7], base[:, :, perm][:, :, :7],
+                               atol=1e-5, rtol=1e-4)
+    # The null text ignores the prompt and differs from the prompted output.
+    dropped = run(fn, p, dict(inp, drop=np.ones(2, bool)))
+    np.testing.assert_allclose(dropped, run(fn, p, dict(inp, text=-inp["text"], drop=np.ones(2, bool))), atol=1e-6)
+    assert np.abs(dropped - base).max() > 1e-4
+
+
+def test_release_options_have_their_params(release):
+    mc, p, _ = release
+    keys = set(_keys(p))
+    for k in ("mlp_root_rest/fc1/kernel", "mlp_root_motion/fc1/kernel", "topo/swiglu/w1/bias",
+              "root_norm_q/scale", "head_adaln/W_c/kernel", "block_0/ffn/norm/scale", "block_0/swiglu/w2/bias"):
+        assert k in keys, k
+    assert "root_adaln/W_c/kernel" not in keys and "text/null" not in keys
+    if mc.attention_layout == "full":
+        assert "block_0/full/full_attn/query/kernel" in keys and "block_0/temporal/norm/scale" not in keys
+        assert "text/null_raw" in keys and "block_0/text/adaln/W_c/kernel" not in keys
+        assert p["spec_rope"]["ang_out"]["kernel"].shape[-1] == mc.d_model // mc.num_heads // 4
+    else:
+        assert p["block_0"]["graph_bias"]["E_d"].shape[0] == 6 and "block_0/graph_bias/s_r" in keys
