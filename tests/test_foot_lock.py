@@ -1,16 +1,20 @@
 """Foot locking: planted feet stop sliding, bones keep their lengths, frames away from contact stay put."""
+from pathlib import Path
+
 import numpy as np
 import pytest
 
-from unimate_jax import kinematics
+from unimate_jax import io, kinematics
 from unimate_jax import rotations as rot
 from unimate_jax.animation import Animation
 from unimate_jax.data import zoo
 from unimate_jax.errors import UnimateError
 from unimate_jax.metrics import foot_contact_metrics, ground_height, rest_root_height
 from unimate_jax.names import standardize
-from unimate_jax.post import FootLockError, contact_joints, foot_lock
-from unimate_jax.post.foot_lock import contact_segments
+from unimate_jax.contact import (CONTACT_OFF, detect_contacts, find_feet, heights_and_displacements,
+                                 not_feet)
+from unimate_jax.post import FootLockError, contact_joints, foot_lock, lock_and_measure, motion_floor
+from unimate_jax.post.foot_lock import clip_length_unit, contact_segments
 from unimate_jax.skeleton import Skeleton
 
 T = 100
@@ -106,7 +110,7 @@ def test_foot_lock_leaves_frames_away_from_contact_unchanged_and_blends_at_edges
     changed = info.changed_frames
     np.testing.assert_array_equal(out.rotations[~changed], anim.rotations[~changed])
     # The hops are contact-free: their frames beyond the 5-frame blends are bit-identical.
-    assert not changed[0:8].any() and not changed[55:61].any()
+    assert not changed[0:8].any() and not changed[55:60].any()  # the landing at 65 is a contact
     # Linear blend over 5 frames before a segment (1/6 .. 5/6), 1 inside, back down after.
     start = min(s.start for s in info.segments)
     np.testing.assert_allclose(info.weights[start - 5:start + 1, 0], [1 / 6, 2 / 6, 3 / 6, 4 / 6, 5 / 6, 1.0])
@@ -176,3 +180,95 @@ def test_contact_segments_median_filter_and_minimum_length():
     assert contact_segments(alternating, min_frames=1) == [(0, 3), (4, 5)]
     assert contact_segments(alternating) == [(0, 3)]
     assert contact_segments([1, 1, 0, 0, 0, 0, 0], window=1) == []  # 2 frames < 3
+
+
+# --- Contacts found on generated motion: feet by topology, sliding feet, a generated clip -------
+
+FOX_WALK = Path(__file__).parent / "data" / "foot_lock" / "fox_walk.bvh"  # tests/data/foot_lock/measure.py
+
+
+def _drifting_walk(drift=0.05):
+    """A zoo biped walk whose whole body drifts `drift` L per frame along x, so the planted feet
+    slide twice as fast as the metrics' skate threshold (0.025 L per frame)."""
+    rig = zoo.make_rig("biped", np.random.default_rng(3))
+    clip = zoo.make_clip(rig, "walk", np.random.default_rng(5), frames=60).animation
+    length = rest_root_height(rig.skeleton.rest_positions)
+    root = clip.root_positions.copy()
+    root[:, 0] += drift * length * np.arange(clip.num_frames)
+    return clip.replace(root_positions=root), standardize(rig.skeleton.names), length
+
+
+def test_contacts_are_found_on_feet_that_slide_faster_than_the_skate_threshold():
+    anim, names, length = _drifting_walk()
+    pos = kinematics.world_positions(anim)
+    feet = contact_joints(names, anim.skeleton.parents)
+    h, d = heights_and_displacements(pos, feet, length)
+    assert not ((h < 0.05) & (d < 0.025)).any()  # the fixed thresholds see no contact at all
+    labels = detect_contacts(pos, feet, length, ground=motion_floor(pos))
+    stance = h < 0.01  # the scripted walk's planted frames (sliding at 0.05 L per frame)
+    assert (labels & stance).sum() >= 0.8 * stance.sum()
+    assert not (labels & (h > CONTACT_OFF)).any()  # a raised foot is never in contact
+    out, info = foot_lock(anim, names)
+    before, after = _metrics(anim, feet, 0.0, length), _metrics(out, feet, 0.0, length)
+    assert len(info.segments) >= 4 and before.skate > 0.9 and after.skate < 0.4 * before.skate
+    assert after.slide < 0.5 * before.slide
+
+
+def test_contact_hysteresis_enters_low_and_leaves_above_the_upper_height():
+    # One stationary joint (the root stays 1 L up): out, in (0.05 < 0.08), wobbling between the
+    # two heights (kept), up (left), back to the wobble height (not re-entered).
+    heights = np.array([0.3] * 5 + [0.05] * 5 + [0.12] * 5 + [0.3] * 5 + [0.12] * 5)
+    pos = np.zeros((len(heights), 2, 3))
+    pos[:, 0, 1] = 1.0
+    pos[:, 1, 1] = heights
+    labels = detect_contacts(pos, [1], 1.0)[:, 0]
+    np.testing.assert_array_equal(labels, np.isin(np.arange(len(heights)) // 5, [1, 2]))
+    # A foot that moves faster than its own median speed does not enter contact.
+    moving = pos.copy()
+    moving[5:10, 1, 0] = np.cumsum(np.full(5, 0.2))
+    assert not detect_contacts(moving, [1], 1.0)[5:10, 0].any()
+
+
+def test_feet_are_found_by_topology_when_named_as_hands():
+    anim = io.load_bvh(FOX_WALK)
+    std = standardize(anim.skeleton.names)
+    named = contact_joints(std, anim.skeleton.parents)
+    assert [std[j] for j in named] == ["Left Toe", "Right Toe"]  # the fox's front feet are 'Hand'/'Finger'
+    pos = kinematics.world_positions(anim)
+    floor = motion_floor(pos)
+    feet = find_feet(pos, anim.skeleton.parents, clip_length_unit(pos, anim.skeleton.rest_positions, floor),
+                     ground=floor, named=named, excluded=not_feet(std))
+    assert sorted(std[j] for j in feet) == ["Left Finger", "Left Toe", "Right Finger", "Right Toe"]
+
+
+def test_foot_lock_on_a_generated_walk_reduces_skating_and_moves_nothing_else():
+    """The bundled default model's own fox walk (seed 0, grounded, not locked)."""
+    anim = io.load_bvh(FOX_WALK)
+    std = standardize(anim.skeleton.names)
+    out, report = lock_and_measure(anim, std)
+    info = report.infos[0]
+    assert len(info.contact_joints) == 4 and report.segments >= 4
+    assert report.after.skate <= 0.7 * report.before.skate  # at least 30% less skating
+    assert report.after.slide < report.before.slide
+    pos, before = kinematics.world_positions(out), kinematics.world_positions(anim)
+    par = anim.skeleton.parents
+    np.testing.assert_allclose(np.linalg.norm(pos[:, 1:] - pos[:, par[1:]], axis=-1),
+                               np.linalg.norm(before[:, 1:] - before[:, par[1:]], axis=-1),
+                               rtol=0, atol=1e-9 * info.root_height)
+    np.testing.assert_array_equal(out.root_positions, anim.root_positions)
+    outside = ~info.changed_frames
+    assert outside.any()
+    np.testing.assert_array_equal(out.rotations[outside], anim.rotations[outside])
+    np.testing.assert_array_equal(pos[outside], before[outside])
+    # Only the feet's IK chains (up to three joints above each foot) ever change.
+    chains = {int(p) for j in info.contact_joints for p in _ancestors(par, j)[:3]}
+    others = [j for j in range(anim.skeleton.num_joints) if j not in chains]
+    np.testing.assert_array_equal(out.rotations[:, others], anim.rotations[:, others])
+
+
+def _ancestors(parents, joint):
+    out = []
+    while joint != 0 and parents[joint] != 0:
+        joint = int(parents[joint])
+        out.append(joint)
+    return out

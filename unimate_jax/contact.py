@@ -125,3 +125,128 @@ def heights_and_displacements(positions, contact, root_height: float, *, ground:
     step = np.linalg.norm(np.diff(p[..., horizontal], axis=0), axis=-1) * (fps / REFERENCE_FPS)
     d = np.concatenate([step[:1], step], axis=0) / root_height
     return h, d
+
+
+# --- Contacts of generated motion (foot locking, `post.foot_lock`) ----------------------------
+# Generated clips need more than the names and fixed thresholds above: feet are not always named
+# as feet (a quadruped's front feet named as hands), and generated planted feet slide faster than
+# SKATE_THRESHOLD, so a fixed speed cut finds no contact exactly where locking is needed.
+
+FOOT_HEIGHT = 0.25  # a foot: an end effector whose 20th-percentile height is below this, in L
+SAME_FOOT_HOPS = 2  # end effectors meeting within this many joints above each are one foot
+CONTACT_ON, CONTACT_OFF = 0.08, 0.15  # height hysteresis: enter below ON, stay below OFF, in L
+SPEED_ON, SPEED_OFF = 1.0, 2.0  # relative-speed hysteresis, in units of the joint's median speed
+# End effectors that are never feet even when low (a snake's head and tail, a bird's wings).
+NOT_FEET_TERMS = ("head", "tail", "neck", "spine", "mouth", "jaw", "eye", "ear", "nose", "antenna",
+                  "fang", "fin", "wing", "abdomen", "claw")
+
+
+def not_feet(standard_names: Sequence[str]) -> tuple[int, ...]:
+    """Joints whose standardised name is a body part that never carries weight (NOT_FEET_TERMS)."""
+    return tuple(i for i, n in enumerate(standard_names)
+                 if any(w.rstrip("s") in NOT_FEET_TERMS or w in NOT_FEET_TERMS
+                        for w in str(n).lower().replace("_", " ").split()))
+
+
+def end_effectors(parents) -> tuple[int, ...]:
+    """(E,) the leaves of the skeleton tree (joints without children), root excluded."""
+    parents = np.asarray(parents, dtype=np.int64)
+    has_child = np.zeros(parents.shape[0], bool)
+    has_child[parents[1:]] = True
+    return tuple(int(i) for i in np.nonzero(~has_child)[0] if i != 0)
+
+
+def _hops_up(parents, joint: int) -> dict[int, int]:
+    """ancestor -> number of joints above `joint` (itself 0), root included."""
+    out, j, k = {int(joint): 0}, int(joint), 0
+    while j != 0:
+        j, k = int(parents[j]), k + 1
+        out[j] = k
+    return out
+
+
+def find_feet(positions, parents, root_height: float, *, ground: float = 0.0, up: int = 1,
+              named: Sequence[int] = (), excluded: Sequence[int] = (), foot_height: float = FOOT_HEIGHT,
+              same_foot_hops: int = SAME_FOOT_HOPS) -> tuple[int, ...]:
+    """Contact joints by topology and motion: the lowest end effector of every limb that
+    reaches the ground.
+
+    The `named` contact joints (`contact_joints`) are feet whatever they do. Every other end
+    effector of the tree, less the `excluded` ones (`not_feet`), is a foot when its
+    20th-percentile height above `ground` over the clip is below `foot_height` L (so a
+    quadruped's front feet count whatever they are called, while hands that hang do not) and it
+    is not on a named foot. End effectors whose lowest common ancestor is at most
+    `same_foot_hops` joints above both (the toes of one foot) are one foot, represented by the
+    one of lowest median height.
+
+    Args:
+      positions: (T, J, 3) world joint positions of the clip.
+      parents: (J,) BFS parents.
+      root_height: L, the length unit.
+    Returns:
+      sorted joint indices, one per foot (empty when nothing reaches the ground).
+    """
+    pos, _ = _check(positions, [], root_height, up)
+    parents = np.asarray(parents, dtype=np.int64)
+    named = sorted({int(i) for i in named})
+    cands = sorted(set(end_effectors(parents)) - {int(i) for i in excluded} - set(named))
+    if not cands:
+        return tuple(named)
+    h = (pos[:, cands, up] - ground) / root_height  # (T, K)
+    low, mid = np.percentile(h, 20, axis=0), np.median(h, axis=0)
+    height = dict(zip(cands, mid))
+    ups = {c: _hops_up(parents, c) for c in cands + named}
+    feet = [c for c, lo in zip(cands, low)
+            if lo < foot_height and not any(_meet(ups[c], ups[n], same_foot_hops) for n in named)]
+    groups: list[list[int]] = []
+    for c in feet:  # union of candidates meeting close above both
+        near = [g for g in groups if any(_meet(ups[c], ups[o], same_foot_hops) for o in g)]
+        merged = [c] + [o for g in near for o in g]
+        groups = [g for g in groups if g not in near] + [merged]
+    return tuple(sorted(named + [min(g, key=lambda c: (height[c], c)) for g in groups]))
+
+
+def _meet(a: dict, b: dict, hops: int) -> bool:
+    common = [j for j in a if j in b]
+    lca = max(common, key=lambda j: -a[j])  # the common ancestor nearest to both
+    return a[lca] <= hops and b[lca] <= hops
+
+
+def _hysteresis(enter: np.ndarray, stay: np.ndarray) -> np.ndarray:
+    """(T,) bool: on from a frame where `enter` holds until the first frame where `stay` fails."""
+    out = np.zeros(enter.shape[0], bool)
+    on = False
+    for t in range(enter.shape[0]):
+        on = bool(enter[t]) if not on else bool(stay[t])
+        out[t] = on
+    return out
+
+
+def detect_contacts(positions, contact, root_height: float, *, ground: float = 0.0, up: int = 1,
+                    fps: float = REFERENCE_FPS, height_on: float = CONTACT_ON,
+                    height_off: float = CONTACT_OFF, speed_on: float = SPEED_ON,
+                    speed_off: float = SPEED_OFF, skate_threshold: float = SKATE_THRESHOLD):
+    """(T, C) bool contact labels of a possibly sliding clip: height with hysteresis, relative speed.
+
+    A joint enters contact at a frame where its height h < `height_on` and its horizontal speed
+    d < `speed_on` x s, and stays in contact while h < `height_off` and d < `speed_off` x s; s is
+    the joint's own median speed over the clip, at least `skate_threshold` / `speed_on`. The
+    speed is relative because a generated planted foot slides (often at about the body's speed)
+    but still moves markedly slower than in its swing; the floor on s makes a standing clip fall
+    back to the metrics' absolute threshold. Heights in L above `ground`, speeds in L per 30 FPS
+    frame (`heights_and_displacements`).
+
+    Args:
+      positions: (T, J, 3) world joint positions; contact: (C,) joints.
+    Returns:
+      (T, C) bool labels (before any filtering).
+    """
+    pos, idx = _check(positions, contact, root_height, up)
+    h, d = heights_and_displacements(pos, idx, root_height, ground=ground, up=up, fps=fps)
+    ref = np.maximum(np.median(d, axis=0), skate_threshold / speed_on)  # (C,)
+    enter = (h < height_on) & (d < speed_on * ref)
+    stay = (h < height_off) & (d < speed_off * ref)
+    labels = np.zeros(h.shape, bool)
+    for c in range(h.shape[1]):
+        labels[:, c] = _hysteresis(enter[:, c], stay[:, c])
+    return labels

@@ -1,19 +1,27 @@
 """Foot locking (appendix, foot-locking post-process): pin planted feet with damped least squares IK.
 
-Per contact joint (`unimate_jax.eval.foot_contact.contact_joints`):
+Made to find its contacts on generated clips, whose feet slide and whose feet are not always
+named as feet:
 
-1. contact labels: frames with height h < 0.05 L and horizontal displacement d < 0.025 L per
-   30 FPS frame (L = rest root height, the thresholds of the foot-sliding metrics);
-2. a 5-frame median filter over the binary labels, then contact segments shorter than 3 frames
-   are dropped;
-3. each segment's anchor: the joint's mean horizontal position over the segment, projected onto
-   the ground plane (height = the lowest rest-pose joint);
-4. damped least squares IK over the joint's up to three parent joints (never the root) brings it
+1. the floor and the length unit come from the clip itself: the floor is `post.ground.motion_floor`
+   (the median of the densest half of the per-frame lowest heights), L is the larger of the rest
+   root height and the clip's median root height above that floor (a rest pose need not stand);
+2. feet by topology and motion (`contact.find_feet`): the name-found contact joints
+   (`contact.contact_joints`), plus the lowest end effector of every other limb whose
+   20th-percentile height is below 0.25 L (front feet named as hands), one per foot;
+3. contact labels (`contact.detect_contacts`): height with hysteresis (enter below 0.08 L, stay
+   below 0.15 L) and speed relative to the joint's own (enter below 1.0, stay below 2.0 times its
+   median speed over the clip, that speed at least the metrics' 0.025 L per 30 FPS frame), so a
+   planted foot that slides is still found; then a 5-frame median filter, and segments shorter
+   than 3 frames are dropped;
+4. each segment's anchor: the joint's mean horizontal position over the segment, on the floor;
+5. damped least squares IK over the joint's up to three parent joints (never the root) brings it
    to the anchor in every frame of the segment; the root trajectory, the contact joint's own
    rotation and every other chain are untouched;
-5. the correction is blended in before and out after each segment over 5 frames (the IK target
-   moves linearly from the joint's own position to the anchor, weights 1/6 .. 5/6), so inside a
-   segment the joint does not slide at all and there is no pop at its edges.
+6. the correction is blended in before and out after each segment over 5 frames (the IK target is
+   the joint's own position plus the correction of the segment's edge frame, weighted 1/6 .. 5/6,
+   so a foot keeps its own swing height as it leaves), so inside a segment the joint does not
+   slide at all and there is no pop at its edges.
 
 Only local rotations change, so bone lengths (and per-frame translation channels) stay exact.
 Frames farther than the blend width from every segment are returned bit-identical
@@ -26,7 +34,7 @@ frame (1/6 .. 5/6, as at segment edges), so held rotations come back bit-identic
 does not pop next to a held pose (inside a segment that comes that close to a held frame the
 joint is only partly pinned). A segment that lies entirely on held frames is dropped.
 
-A rig without contact joints (snake, fish, robot arm) or with a flat rest pose is returned
+A rig without contact joints (snake, fish, robot arm) or a flat clip is returned
 unchanged, with `FootLockInfo.reason` saying why: foot locking is meant to run on any generated
 clip, and "nothing to lock" is not an error. `lock_and_measure` also measures the foot-contact
 metrics before and after (`FootLockReport`); `Animator(foot_lock=True)` runs it on every
@@ -43,9 +51,11 @@ import numpy as np
 from unimate_jax import kinematics
 from unimate_jax import rotations as rot
 from unimate_jax.errors import UnimateError
-from unimate_jax.eval.foot_contact import (HEIGHT_THRESHOLD, SKATE_THRESHOLD, FootContactMetrics,
-                                           contact_joints, foot_contact_metrics, ground_height,
-                                           heights_and_displacements, rest_root_height)
+from unimate_jax.contact import (CONTACT_OFF, CONTACT_ON, FOOT_HEIGHT, HEIGHT_THRESHOLD, SKATE_THRESHOLD,
+                                 SPEED_OFF, SPEED_ON, contact_joints, detect_contacts, end_effectors, find_feet,
+                                 not_feet, rest_root_height)
+from unimate_jax.metrics.foot_contact import FootContactMetrics, foot_contact_metrics
+from unimate_jax.post.ground import motion_floor
 
 FILTER_WINDOW = 5  # median filter over the contact labels, frames
 MIN_SEGMENT = 3  # shortest kept contact segment, frames
@@ -72,12 +82,12 @@ class FootLockInfo:
     """What foot locking found and did.
 
     Attributes:
-      contact_joints: (C,) joint indices considered.
+      contact_joints: (C,) the feet found (`contact.find_feet`).
       contacts: (T, C) bool final contact labels (filtered, short segments dropped).
       weights: (T, C) lock weight: 1 inside segments, the linear blend next to them, else 0.
       segments: the contact segments with their anchors.
       root_height: L, the length unit of the thresholds.
-      ground: height of the ground plane along `up`.
+      ground: height of the floor along `up` (the clip's own, `ground.motion_floor`, unless given).
       max_error: largest distance, in L, between a locked joint and its IK target (0 when
         nothing was locked; above the tolerance only where a target is out of the chain's reach).
       reason: why nothing was locked ("" when something could be).
@@ -193,9 +203,19 @@ def _hold_cap(hold, chain, frames: int, blend_frames: int):
     return np.clip(dist / (blend_frames + 1.0), 0.0, 1.0)
 
 
+def clip_length_unit(positions, rest_positions, floor: float, up: int = 1) -> float:
+    """L of a clip: the larger of the rest root height and the median root height above `floor`
+    over the clip ((T, J, 3) positions), so that a rest pose that lies flat or is not a standing
+    pose (Truebones OFFSET poses) does not shrink the thresholds."""
+    moving = float(np.median(np.asarray(positions)[:, 0, up])) - floor
+    return max(rest_root_height(rest_positions, up), moving)
+
+
 def foot_lock(animation, standard_names: Sequence[str], *, up: int = 1,
               height_threshold: float = HEIGHT_THRESHOLD, skate_threshold: float = SKATE_THRESHOLD,
-              filter_window: int = FILTER_WINDOW, min_frames: int = MIN_SEGMENT,
+              ground: float | None = None, foot_height: float = FOOT_HEIGHT,
+              height_on: float = CONTACT_ON, height_off: float = CONTACT_OFF, speed_on: float = SPEED_ON,
+              speed_off: float = SPEED_OFF, filter_window: int = FILTER_WINDOW, min_frames: int = MIN_SEGMENT,
               blend_frames: int = BLEND_FRAMES, max_parents: int = MAX_PARENTS, damping: float = 0.1,
               iterations: int = 50, tolerance: float = 1e-4, hold=None):
     """Locks the planted contact joints of a clip (module docstring).
@@ -204,8 +224,12 @@ def foot_lock(animation, standard_names: Sequence[str], *, up: int = 1,
       animation: an `Animation` (y up unless `up` says otherwise).
       standard_names: the J standardised joint names (`names.standardize` of the raw names).
       up: the vertical axis.
-      height_threshold, skate_threshold: contact thresholds in rest root heights (appendix:
-        0.05 and 0.025 per 30 FPS frame).
+      height_threshold, skate_threshold: the metrics' thresholds (appendix: 0.05 L and 0.025 L
+        per 30 FPS frame; `lock_and_measure` measures with them); skate_threshold is also the
+        lowest speed cut of contact detection (a standing body).
+      ground: the floor height; None = the clip's own (`ground.motion_floor`).
+      foot_height: a foot's 20th-percentile height bound (`contact.find_feet`), in L.
+      height_on, height_off, speed_on, speed_off: the contact hysteresis (`contact.detect_contacts`).
       filter_window: median filter width over the contact labels (odd, frames).
       min_frames: shortest contact segment kept (frames).
       blend_frames: frames of linear blend before and after each segment.
@@ -238,26 +262,35 @@ def foot_lock(animation, standard_names: Sequence[str], *, up: int = 1,
             raise FootLockError(f"hold mask of shape {hold.shape}; the clip needs ({t}, {j})")
         hold = hold.astype(bool)
     parents = skel.parents
-    contact = contact_joints(standard_names, parents)
-    rest = skel.rest_positions
-    ground, length = ground_height(rest, up), rest_root_height(rest, up)
+    named = contact_joints(standard_names, parents)
+    world_pos = kinematics.world_positions(animation)
+    ground = motion_floor(world_pos, up) if ground is None else float(ground)
+    length = clip_length_unit(world_pos, skel.rest_positions, ground, up)
+    excluded = not_feet(standard_names)
+    candidates = (set(end_effectors(parents)) - set(excluded)) | set(named)
+    contact = ()
+    if candidates and length > 0.0:
+        contact = find_feet(world_pos, parents, length, ground=ground, up=up, named=named,
+                            excluded=excluded, foot_height=foot_height)
     c = len(contact)
 
     def unchanged(reason: str):
         return animation, FootLockInfo(contact, np.zeros((t, c), bool), np.zeros((t, c)), (), length, ground,
                                        0.0, reason)
 
-    if not contact:
-        return unchanged("no contact joints (no Foot/Toe/Ball/Paw/Hoof/Pastern joint names)")
+    if not candidates:
+        return unchanged("no contact joints (no end effector but heads, tails, fins or wings)")
     if length <= 0.0:
-        return unchanged("the rest pose is flat (no root height to measure contact in)")
+        return unchanged("the clip is flat (no root height to measure contact in)")
+    if not contact:
+        return unchanged("no contact joints (no end effector comes near the floor)")
     if t < 2:
         return unchanged("a single frame has no motion to lock")
     chains = [_chain(parents, joint, max_parents) for joint in contact]
 
-    world_pos = kinematics.world_positions(animation)
-    h, d = heights_and_displacements(world_pos, contact, length, ground=ground, up=up, fps=animation.fps)
-    raw = (h < height_threshold) & (d < skate_threshold)
+    raw = detect_contacts(world_pos, contact, length, ground=ground, up=up, fps=animation.fps,
+                          height_on=height_on, height_off=height_off, speed_on=speed_on,
+                          speed_off=speed_off, skate_threshold=skate_threshold)
 
     horizontal = [a for a in range(3) if a != up]
     frames = np.arange(t)
@@ -277,7 +310,7 @@ def foot_lock(animation, standard_names: Sequence[str], *, up: int = 1,
             runs = kept
         if not runs:
             continue
-        anchors, ramps = [], []
+        anchors, ramps, offsets = [], [], []
         for a, b in runs:
             anchor = np.empty(3)
             anchor[horizontal] = world_pos[a:b, joint][:, horizontal].mean(axis=0)
@@ -288,14 +321,17 @@ def foot_lock(animation, standard_names: Sequence[str], *, up: int = 1,
             # Distance in frames outside [a, b); 1 - k / (blend + 1) gives blend steps strictly in (0, 1).
             k = np.where(frames < a, a - frames, np.where(frames >= b, frames - b + 1, 0))
             ramps.append(np.clip(1.0 - k / (blend_frames + 1.0), 0.0, 1.0))
-        ramps, anchors = np.stack(ramps, 1), np.stack(anchors)  # (T, S), (S, 3)
+            # The correction at the segment's nearest frame, faded out by the ramp: a foot that
+            # leaves the ground keeps its own swing (height included) plus a shrinking offset,
+            # rather than being drawn along the floor towards the anchor.
+            offsets.append(anchor - world_pos[np.clip(frames, a, b - 1), joint])
+        ramps, anchors, offsets = np.stack(ramps, 1), np.stack(anchors), np.stack(offsets, 1)  # (T, S[, 3])
         total = ramps.sum(axis=1)
         inside = contacts[:, col]
         # Inside a segment: its own anchor. Between segments whose blends overlap: the
-        # weight-normalised mix of their anchors, so the target never jumps past an anchor.
-        mix = ramps @ anchors
-        own = np.where(total[:, None] > 1.0, mix / np.maximum(total, 1e-12)[:, None],
-                       mix + (1.0 - total)[:, None] * world_pos[:, joint])
+        # weight-normalised mix of their corrections, so the target never jumps past an anchor.
+        mix = np.einsum("ts,tsd->td", ramps, offsets)
+        own = world_pos[:, joint] + mix / np.maximum(total, 1.0)[:, None]
         own[inside] = anchors[np.argmax(ramps[inside], axis=1)]
         weight = np.minimum(total, 1.0)
         if cap is not None:  # held frames: no lock there, ramping back in around them
