@@ -4,10 +4,12 @@
   python benchmarks/bench_default_model.py                       # the bundled default model
   python benchmarks/bench_default_model.py --checkpoint runs/default --samples 4
 
-Rigs: `unimate_jax.eval.held_out.held_out_rigs` (the held-out `spider` family and the seen
-families biped / quadruped / bird, all spelled in the held-out Blender `.L/.R` style, plus the
-unnamed `Bone.001` style, drawn from a seed the training zoo never used). Prompts: "walks
-forward", "stands still", "jumps". Lengths are in body heights (`unimate_jax.eval.control`).
+Rigs: the zoo held-out split's (`unimate_jax.eval.splits.zoo_split_rigs` of `zoo_heldout:
+styles=blender+unnamed,seen=biped+quadruped+bird`: the held-out `spider` family and the seen
+families biped / quadruped / bird, spelled in the held-out Blender `.L/.R` style and the unnamed
+`Bone.001` style, drawn with the split's seed, which the training zoo never uses). Prompts:
+"walks forward", "stands still", "jumps" (`unimate_jax.eval.control_check`). Lengths are in body
+heights (`unimate_jax.metrics.control`).
 Prints a Markdown table (the one in docs/animate.md) and a JSON dump.
 """
 from __future__ import annotations
@@ -26,13 +28,16 @@ def main() -> int:
     p.add_argument("--per-family", type=int, default=1)
     args = p.parse_args()
 
-    from unimate_jax.animate import Animator
-    from unimate_jax.eval.held_out import control_table, held_out_rigs, summarize
+    from unimate_jax.inference import Animator
+    from unimate_jax.train.export import resolve
+    from unimate_jax.eval.control_check import control_table, summarize
+    from unimate_jax.eval.splits import load_split_config, zoo_split_rigs
 
-    animator = Animator.load(args.checkpoint)
-    rigs = held_out_rigs(styles=("blender", "unnamed"), per_family=args.per_family)
+    animator = Animator(resolve(args.checkpoint))
+    split = load_split_config(f"zoo_heldout:styles=blender+unnamed,seen=biped+quadruped+bird,rigs={args.per_family}")
+    rigs = zoo_split_rigs(split)
     t0 = time.perf_counter()
-    rows = control_table(animator, rigs, samples=args.samples, steps=args.steps)
+    rows = control_table(animator, split, samples=args.samples, steps=args.steps)
     dt = time.perf_counter() - t0
     summary = summarize(rows)
     mf = animator.model_file

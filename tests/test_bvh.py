@@ -108,11 +108,11 @@ def test_root_only_positions_give_no_local_translations(tmp_path):
 
 
 @pytest.fixture(scope="module")
-def egg(chicken_dir):
-    return load_bvh(chicken_dir / "Chicken_EggLaying.bvh")
+def egg():
+    return load_bvh(ASSET_WALK.parent / "Chicken_EggLaying.bvh")
 
 
-def test_chicken_contents(egg, chicken_dir):
+def test_chicken_contents(egg):
     skel = egg.skeleton
     assert skel.num_joints == 41 and egg.num_frames == 201 and egg.fps == 30.0
     assert skel.names[0] == "Hips" and "Bip01_Pelvis" in skel.names
@@ -131,8 +131,10 @@ def test_chicken_contents(egg, chicken_dir):
 
 
 @pytest.mark.parametrize("clip", CLIPS)
-def test_chicken_round_trip(clip, chicken_dir, tmp_path):
-    a = load_bvh(chicken_dir / f"{clip}.bvh")
+def test_chicken_round_trip(clip, request, tmp_path):
+    # Three clips ship in the package; the T-pose only in ../shared/data (skipped without it).
+    folder = request.getfixturevalue("chicken_dir") if clip == "Chicken_TPOSE" else ASSET_WALK.parent
+    a = load_bvh(folder / f"{clip}.bvh")
     save_bvh(tmp_path / "out.bvh", a)
     b = load_bvh(tmp_path / "out.bvh")
     assert b.skeleton.names == a.skeleton.names

@@ -14,7 +14,8 @@ from unimate_jax.data.shards import ShardedDataset
 from unimate_jax.io.bvh import load_bvh, save_bvh
 from unimate_jax.skeleton import Skeleton
 
-CHICKEN = Path(__file__).resolve().parents[1].parent / "shared/data/truebones_chicken"
+# The real Truebones chicken clips shipped in the package (Walk, EggLaying, IdlePecking).
+CHICKEN = Path(__file__).resolve().parents[1] / "unimate_jax/assets/truebones_chicken"
 FAMILIES = ["biped", "snake", "robot_arm"]
 
 
@@ -116,14 +117,25 @@ def test_rerun_is_byte_identical(curated, sources, tmp_path):
         assert (out / n).read_bytes() == (tmp_path / n).read_bytes(), n
 
 
-@pytest.mark.skipif(not CHICKEN.is_dir(), reason="Truebones chicken sample not present")
 def test_truebones_chicken(tmp_path):
-    report = curation.preprocess([CHICKEN], tmp_path)
+    """The packaged clips plus a T-pose (the Truebones release has one; the package does not ship
+    it): a still rest pose of the same rig, which the static filter discards."""
+    src = tmp_path / "Chicken"
+    src.mkdir()
+    for clip in sorted(CHICKEN.glob("*.bvh")):
+        (src / clip.name).write_bytes(clip.read_bytes())
+    walk = load_bvh(CHICKEN / "Chicken_Walk.bvh")
+    still = np.zeros_like(walk.rotations[:60])
+    still[..., 0] = 1.0
+    save_bvh(src / "Chicken_TPOSE.bvh", Animation(walk.skeleton, still, np.repeat(walk.root_positions[:1], 60, 0),
+                                                  walk.fps, None, "tpose"))
+    out = tmp_path / "out"
+    report = curation.preprocess([src], out)
     files = {Path(f["path"]).name: f for f in report.files}
     tpose = files["Chicken_TPOSE.bvh"]["clips"][0]
     assert tpose["status"] == "discarded" and tpose["stage"] == "static"
     assert report.summary["clips_out"] == 3 and _stage(report, "static").discarded == 1
-    ds = ShardedDataset(tmp_path)
+    ds = ShardedDataset(out)
     recs = {Path(r.clip_id).name: r for r in ds}
     assert recs["Chicken_Walk.bvh"].captions[0] == "A chicken walks."
     assert recs["Chicken_EggLaying.bvh"].captions[0] == "A chicken lays an egg."

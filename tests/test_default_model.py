@@ -8,12 +8,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from unimate_jax import model_file
+from unimate_jax.inference import model_file
 
 
 @pytest.fixture(scope="module")
 def default_animator():
-    from unimate_jax.animate import Animator
+    from unimate_jax.inference import Animator
 
     return Animator.load()
 
@@ -29,11 +29,13 @@ def test_the_bundled_model_is_small_and_complete():
 
 @pytest.fixture(scope="module")
 def spider_rows(default_animator):
-    from unimate_jax.eval.held_out import control_table, held_out_rigs
+    from unimate_jax.eval.control_check import control_table
+    from unimate_jax.eval.splits import load_split_config, zoo_split_rigs
 
-    rigs = held_out_rigs(families=("spider",), styles=("blender",), seen_families=())
-    assert rigs[0].skeleton.names[3].endswith(".L")  # really the held-out naming style
-    return {r["kind"]: r for r in control_table(default_animator, rigs, samples=1)}
+    split = load_split_config("zoo_heldout:families=spider,styles=blender,seen=")
+    rigs = zoo_split_rigs(split)
+    assert len(rigs) == 1 and rigs[0].rig.skeleton.names[3].endswith(".L")  # the held-out naming style
+    return {r["kind"]: r for r in control_table(default_animator, split, samples=1)}
 
 
 def test_walk_moves_and_standing_stays(spider_rows):
@@ -59,10 +61,11 @@ def test_every_clip_articulates_stays_above_ground_and_keeps_bones(spider_rows):
 def test_held_out_naming_styles_on_seen_families(default_animator):
     """Biped, quadruped and bird rigs spelled in the held-out Blender style and as unnamed
     `Bone.001` chains (the figures of docs/animate.md come from the benchmark's larger run)."""
-    from unimate_jax.eval.held_out import control_table, held_out_rigs, summarize
+    from unimate_jax.eval.control_check import control_table, summarize
+    from unimate_jax.eval.splits import load_split_config
 
-    rigs = held_out_rigs(families=(), styles=("blender", "unnamed"))
-    for s in summarize(control_table(default_animator, rigs, samples=1)):
+    split = load_split_config("zoo_heldout:families=,styles=blender+unnamed,seen=biped+quadruped+bird")
+    for s in summarize(control_table(default_animator, split, samples=1)):
         assert s["finite"] and s["bone_error"] < 1e-6, s
         # Measured (docs/animate.md): walking moves 0.76-1.3 body heights, standing < 1/10 of it.
         assert s["walk_travel"] >= 0.3 and s["stand_travel"] < 0.5 * s["walk_travel"], s

@@ -274,3 +274,43 @@ def test_split_configs_load_from_an_installed_wheel(tmp_path):
     where, figures = run.stdout.splitlines()
     assert Path(where) == site / "unimate_jax"  # the wheel's copy, not the checkout's
     assert figures == "['truebones', 'zoo_heldout'] zoo_heldout ('spider',) ('walk', 'stand_still') 10 7"
+
+
+def _documented_row(steps: int, cfg: float) -> dict:
+    """The overall row of docs/results.md's "Euler steps and CFG scale" table for (steps, cfg)."""
+    lines = (ROOT / "docs" / "results.md").read_text().splitlines()
+    head = next(i for i, line in enumerate(lines) if line.startswith("| steps | CFG |"))
+    names = [c.strip() for c in lines[head].strip("|").split("|")]
+    for line in lines[head + 2:]:
+        if not line.startswith("|"):
+            break
+        cells = dict(zip(names, (c.strip() for c in line.strip("|").split("|"))))
+        if int(cells["steps"]) == steps and float(cells["CFG"]) == cfg:
+            return cells
+    raise AssertionError(f"docs/results.md has no row for {steps} steps, CFG {cfg}")
+
+
+@pytest.mark.slow
+def test_bundled_model_matches_the_documented_held_out_row(tmp_path):
+    """The quality figures of docs/results.md are under test: the bundled model on the documented
+    split (`zoo_heldout:motions=walk+stand_still+jump`, 2 samples per prompt, 38 clips) at 10 Euler
+    steps and CFG 2, the cheapest row of its steps x CFG table (about 3 minutes on 2 cores).
+
+    Tolerances: Top-1 and R@1 within one clip of 38 (they count clips); Div, Skate and travel
+    within 0.02; Slide (1e-2 L) and jitter within 5%, articulation within 0.1 degrees per frame;
+    FID within 5% (a mean dominated by one skeleton's z-scored distance, the most sensitive figure
+    to float rounding); penetration at most 0.001 body heights. A change of the sampler, the
+    decoding, the protocol or the metrics that moves a figure by more fails here."""
+    doc = _documented_row(10, 2.0)
+    report = protocol.evaluate("zoo_heldout:motions=walk+stand_still+jump", out=tmp_path / "eval", samples=2,
+                               steps=10, cfg=2.0)
+    got = report["overall"]
+    assert report["clips"] == 38 and got["skeletons"] == 9
+    one_clip = 1 / 38 + 1e-9
+    checks = {"FID": (got["fid"], 0.05 * float(doc["FID"])), "Div": (got["diversity"], 0.02),
+              "Skate": (got["skate"], 0.02), "Slide (1e-2)": (100 * got["slide"], 0.05 * float(doc["Slide (1e-2)"])),
+              "Top-1": (got["text_top1"], one_clip + 0.005), "R@1": (got["r_precision_1"], one_clip + 0.005),
+              "travel": (got["travel"], 0.02), "artic": (got["articulation"], 0.1),
+              "jitter": (got["jitter"], 0.05 * float(doc["jitter"])), "penetr": (got["penetration"], 0.001)}
+    off = {k: (v, doc[k]) for k, (v, tol) in checks.items() if not abs(v - float(doc[k])) <= tol}
+    assert not off, f"measured vs documented: {off}"

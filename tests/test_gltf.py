@@ -28,6 +28,10 @@ from unimate_jax import kinematics
 from unimate_jax.errors import UnimateError
 from unimate_jax.io import FormatError, GLTFError, RiggedAsset, load_gltf, save_gltf
 
+from conftest import CHICKEN_BVH
+
+PACKAGED_CHICKEN = CHICKEN_BVH.parent  # the real Truebones clips shipped in the package
+
 FPS = 30.0
 
 
@@ -335,9 +339,9 @@ def test_round_trip_gltf_json_and_random_tree_with_translations(random_animation
 
 
 @pytest.mark.parametrize("clip", ["Chicken_Walk", "Chicken_EggLaying"])
-def test_bvh_clip_to_glb(clip, chicken_dir, tmp_path):
+def test_bvh_clip_to_glb(clip, tmp_path):
     # 201 frames: float32 key times (200/30 -> 6.6666665) must not lose the last frame.
-    src = uio.load(chicken_dir / f"{clip}.bvh")
+    src = uio.load(PACKAGED_CHICKEN / f"{clip}.bvh")
     assert src.num_vertices == 0 and len(src.animations) == 1
     _check_round_trip(src, src.animations[0], tmp_path / "clip.glb")
 
@@ -410,9 +414,9 @@ def test_several_skin_roots_with_common_parent_get_that_parent(tmp_path):
     assert a.animations == []
 
 
-def test_dispatch(chicken_dir, asset_path, tmp_path):
+def test_dispatch(asset_path, tmp_path):
     assert isinstance(uio.load(asset_path), RiggedAsset)
-    bvh = uio.load(chicken_dir / "Chicken_TPOSE.bvh")
+    bvh = uio.load(PACKAGED_CHICKEN / "Chicken_Walk.bvh")
     assert bvh.skeleton.num_joints == 41 and bvh.faces.shape == (0, 3)
     with pytest.raises(FormatError, match="unsupported file type '.obj'"):
         uio.load(tmp_path / "rig.obj")

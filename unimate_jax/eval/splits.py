@@ -141,29 +141,54 @@ def zoo_rng(config, *ids) -> np.random.Generator:
     return np.random.default_rng([int(config.seed), *[int(i) for i in ids]])
 
 
+@dataclasses.dataclass(frozen=True)
+class ZooSplitRig:
+    """One zoo rig of a split: family, naming style, why it is unseen, its index k, the rig."""
+
+    family: str
+    style: str
+    held_out: str
+    index: int
+    rig: object  # data.zoo.Rig
+
+    @property
+    def name(self) -> str:
+        return f"{self.family}_{self.style}_{self.index}"
+
+
+def zoo_split_rigs(config) -> list[ZooSplitRig]:
+    """The rigs of a zoo split config, each drawn from (seed, family, style, k): the one source
+    of held-out zoo skeletons (the protocol and `eval.control_check` both read it)."""
+    out = []
+    for family, style, held in _zoo_plan(config):
+        fi, si = zoo.FAMILIES.index(family), zoo.NAME_STYLES.index(style)
+        for k in range(int(config.rigs_per_family)):
+            out.append(ZooSplitRig(family, style, held, k, zoo.make_rig(family, zoo_rng(config, fi, si, k), [style])))
+    return out
+
+
 def _build_zoo(config, workdir: Path) -> Split:
     rigs_dir = workdir / "rigs"
     rigs_dir.mkdir(parents=True, exist_ok=True)
     rigs, zoo_rigs = [], {}
-    for family, style, held in _zoo_plan(config):
+    for drawn in zoo_split_rigs(config):
+        family, style, held, k, zrig = drawn.family, drawn.style, drawn.held_out, drawn.index, drawn.rig
         fi, si = zoo.FAMILIES.index(family), zoo.NAME_STYLES.index(style)
-        for k in range(int(config.rigs_per_family)):
-            zrig = zoo.make_rig(family, zoo_rng(config, fi, si, k), [style])
-            motions = tuple(m for m in zoo.FAMILY_MOTIONS[family] if not config.motions or m in config.motions)
-            if not motions:
-                continue
-            prompts = []
-            for m in motions:  # the caption of the first scripted reference clip of the motion
-                rng = zoo_rng(config, fi, si, k, list(zoo.MOTIONS).index(m), 0)
-                clip = zoo.make_clip(zrig, m, rng, int(config.clip_frames))
-                pick = zoo_rng(config, fi, si, k, list(zoo.MOTIONS).index(m), 0, 1)
-                prompts.append(clip.captions[int(pick.integers(len(clip.captions)))])
-            name = f"{family}_{style}_{k}"
-            path = rigs_dir / f"{name}.bvh"
-            save_bvh(path, rest_animation(zrig.skeleton))
-            rigs.append(EvalRig(name, family, str(path.resolve()), tuple(prompts), family, style, held, motions,
-                                index=k))
-            zoo_rigs[name] = zrig
+        motions = tuple(m for m in zoo.FAMILY_MOTIONS[family] if not config.motions or m in config.motions)
+        if not motions:
+            continue
+        prompts = []
+        for m in motions:  # the caption of the first scripted reference clip of the motion
+            rng = zoo_rng(config, fi, si, k, list(zoo.MOTIONS).index(m), 0)
+            clip = zoo.make_clip(zrig, m, rng, int(config.clip_frames))
+            pick = zoo_rng(config, fi, si, k, list(zoo.MOTIONS).index(m), 0, 1)
+            prompts.append(clip.captions[int(pick.integers(len(clip.captions)))])
+        name = f"{family}_{style}_{k}"
+        path = rigs_dir / f"{name}.bvh"
+        save_bvh(path, rest_animation(zrig.skeleton))
+        rigs.append(EvalRig(name, family, str(path.resolve()), tuple(prompts), family, style, held, motions,
+                            index=k))
+        zoo_rigs[name] = zrig
     if not rigs:
         raise ProtocolError(f"split {config.name} has no rig with any of the motions {tuple(config.motions)}")
     return Split(str(config.name), "zoo", int(config.seed), tuple(rigs), config, zoo_rigs)

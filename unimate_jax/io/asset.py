@@ -9,6 +9,7 @@ import dataclasses
 
 import numpy as np
 
+from unimate_jax import kinematics
 from unimate_jax.animation import Animation, prune_phantom_joints
 from unimate_jax.io.errors import GLTFError
 from unimate_jax.skeleton import Skeleton
@@ -91,8 +92,6 @@ class RiggedAsset:
 
     def skinning_matrices(self, animation: Animation) -> np.ndarray:
         """(T, J, 4, 4) linear-blend-skinning matrices: rest world -> posed world per joint."""
-        from unimate_jax import kinematics
-
         world_rot, world_pos = kinematics.world_transforms(animation)
         t, j = world_pos.shape[:2]
         m = np.zeros((t, j, 4, 4))

@@ -30,6 +30,7 @@ from typing import Sequence
 
 import numpy as np
 
+from unimate_jax import rotations as rot
 from unimate_jax.animation import Animation
 from unimate_jax.fileio import atomic_write_text
 from unimate_jax.io.errors import BVHError
@@ -393,8 +394,6 @@ def _skeleton(path: Path, joints: list[_Joint], ends) -> tuple[Skeleton, np.ndar
 
 def _to_animation(path: Path, joints: list[_Joint], ends, columns, values: np.ndarray,
                   frame_time: float) -> Animation:
-    from unimate_jax import rotations as rot
-
     n, t = len(joints), values.shape[0]
     offsets = np.asarray([j.offset for j in joints], np.float64)
     quats = np.zeros((t, n, 4))
@@ -454,8 +453,6 @@ def save_bvh(path: str | os.PathLike, animation: Animation, order: str | Sequenc
         `local_translations` is None); rotations use each joint's Euler order. Motion the layout
         has no channel for (e.g. rotation of a CHANNELS 0 joint) is dropped with a UserWarning.
     """
-    from unimate_jax import rotations as rot
-
     skel = animation.skeleton
     j = skel.num_joints
     trans = animation.translations()  # (T, J, 3), root row = root positions
@@ -542,8 +539,6 @@ def save_bvh(path: str | os.PathLike, animation: Animation, order: str | Sequenc
 
 def _warn_dropped(path, animation: Animation, layout: BVHLayout, trans: np.ndarray) -> None:
     """Warns about motion that `layout` has no channels for (it cannot be written)."""
-    from unimate_jax import rotations as rot
-
     skel = animation.skeleton
     extent = max(float(np.abs(skel.rest_positions).max()), 1e-12)
     lost = []

@@ -60,8 +60,8 @@ ACTIONS = ("walk", "run", "turn_left", "turn_right", "jump", "stand_still", "lie
 FPS = 30.0
 DEFAULT_MODEL = Path(__file__).resolve().parents[1] / "assets" / "text_consistency.npz"
 FORMAT = 1
-# Zoo seeds of the judge: training zoo rigs use seed 0 and the held-out evaluation rigs 1000
-# (`eval.held_out`), so the judge's own training and test clips come from seeds of their own.
+# Zoo seeds of the judge: training zoo rigs use seed 0 and the held-out evaluation rigs 5000
+# (`eval.configs.zoo_heldout`), so the judge's own training and test clips come from seeds of their own.
 TRAIN_SEED, TEST_SEED = 7001, 7002
 
 

@@ -13,7 +13,9 @@ the family's subject words). Reference clips for FID: `reference_clips` scripted
 
 Variants (comma-separated): `tiny` (one held-out family rig and one held-out style rig, walk
 and stand_still: the CPU smoke test), `rigs=N` (rigs per family and style), `refs=N`
-(reference clips per motion), `motions=walk+jump` (only these motions).
+(reference clips per motion), `motions=walk+jump` (only these motions), `families=spider`,
+`styles=blender+unnamed`, `seen=biped+bird` (the held-out families, the naming styles and the
+seen families drawn in them; an empty value: none).
 """
 import ml_collections
 
@@ -59,4 +61,12 @@ def _motions(c, value):
     c.motions = tuple((value or "").split("+"))
 
 
-VARIANTS = {"tiny": _tiny, "rigs": _rigs, "refs": _refs, "motions": _motions}
+def _names(key):
+    def handler(c, value):
+        c[key] = tuple(v for v in (value or "").split("+") if v)
+    return handler
+
+
+VARIANTS = {"tiny": _tiny, "rigs": _rigs, "refs": _refs, "motions": _motions,
+            "families": _names("held_out_families"), "styles": _names("held_out_styles"),
+            "seen": _names("seen_families")}

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from unimate_jax import kinematics
 from unimate_jax import rotations as rot
 from unimate_jax.animation import Animation
 from unimate_jax.fileio import atomic_write_bytes
@@ -159,8 +160,6 @@ def _joint_trs(doc: Document, graph: NodeGraph, joint_nodes: list[int], rest_s: 
     exact; the linear part is exact up to a uniform scale the hierarchy imposes (e.g. a scaled
     Armature node), which the loader's polar decomposition removes again.
     """
-    from unimate_jax import kinematics
-
     d, p = kinematics.world_transforms(animation)
     t, j = p.shape[:2]
     target = np.zeros((t, j, 4, 4))

@@ -1,50 +1,32 @@
-"""The held-out check of a model's text control: rigs it never saw, prompts users write.
+"""The control check: on held-out zoo rigs, do a model's clips do what bare verb prompts ask?
 
-Rigs: the zoo families a config holds out (configs/default.py: `spider`), and seen families
-spelled in held-out naming styles (`blender`), all drawn with a seed the training zoo never
-uses, so every skeleton is new. Prompts: the bare verb phrases users type.
+Rigs: those of a zoo split config (`eval.splits.zoo_split_rigs`; `zoo_heldout` holds out the
+`spider` family and the Blender `.L/.R` naming style, drawn with the split's seed 5000, so every
+skeleton is new to the model). Prompts: the bare verb phrases users type (`PROMPTS`). Figures:
+`metrics.control` (travel, lift, articulation, penetration, bone error), meaned over samples.
+
+    config = load_split_config("zoo_heldout:styles=blender+unnamed")
+    rows = control_table(Animator.load(), config, samples=2)
 """
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 
+from unimate_jax.eval.splits import zoo_split_rigs
+from unimate_jax.inference.request import Request
+from unimate_jax.metrics.control import control_figures
+
 PROMPTS = {"walk": "walks forward", "stand": "stands still", "jump": "jumps"}
-EVAL_SEED = 1000  # the training zoo draws rigs from seed 0
 
 
-@dataclasses.dataclass(frozen=True)
-class HeldOutRig:
-    family: str
-    style: str
-    skeleton: object
+def control_table(animator, config, *, samples: int = 2, steps=None, cfg=None, seed: int = 0) -> list[dict]:
+    """One row per (rig, prompt kind) with the mean `metrics.control_figures` over `samples` clips.
 
-
-def held_out_rigs(families=("spider",), styles=("blender",), seen_families=("biped", "quadruped", "bird"),
-                  per_family: int = 1) -> list[HeldOutRig]:
-    """Held-out families (in every held-out style) + seen families in the held-out styles."""
-    from unimate_jax.data import zoo
-
-    out = []
-    for family in tuple(families) + tuple(f for f in seen_families if f not in families):
-        for style in styles:
-            for k in range(per_family):
-                rng = np.random.default_rng([EVAL_SEED, zoo.FAMILIES.index(family), k])
-                out.append(HeldOutRig(family, style, zoo.make_rig(family, rng, [style]).skeleton))
-    return out
-
-
-def control_table(animator, rigs, *, samples: int = 2, steps=None, cfg=None, seed: int = 0) -> list[dict]:
-    """One row per (rig, prompt kind) with the mean `eval.control_figures` over `samples` clips.
-
-    Every rig, prompt and sample goes through one `Animator.generate` call (grouped by joint
-    bucket into batched sampler calls).
+    Every rig of the zoo split `config`, prompt and sample goes through one `Animator.generate`
+    call (grouped by joint bucket into batched sampler calls); sample s uses seed `seed`, sample s.
     """
-    from unimate_jax.inference.request import Request
-    from unimate_jax.eval.control import control_figures
-
-    prepared = [animator.prepare(r.skeleton) for r in rigs]
+    rigs = zoo_split_rigs(config)
+    prepared = [animator.prepare(r.rig.skeleton) for r in rigs]
     reqs, keys = [], []
     for r, rig in zip(rigs, prepared):
         for kind, prompt in PROMPTS.items():
