@@ -1,6 +1,6 @@
 """Training input pipeline: balanced sampling -> augmentation -> crop/pad -> padded host batches.
 
-`make_loader(dataset, config, seed=...)` returns a `Loader`, an iterator of `model.batch.Batch`
+`make_loader(dataset, config, seed=...)` returns a `Loader`, an iterator of `data.batch.Batch`
 pytrees of host numpy arrays:
 
 - `motion.x1` (B, T, J, 12) float32, features normalised by `dataset.stats` (zeros on padding);
@@ -41,25 +41,26 @@ import re
 import threading
 from typing import Sequence
 
+import ml_collections
 import numpy as np
 
+from unimate_jax import motion
 from unimate_jax.data import augment as augment_lib
+from unimate_jax.data.buckets import DEFAULT_JOINT_BUCKETS, joint_bucket
 from unimate_jax.data.sampler import BalancedSampler
 from unimate_jax.errors import UnimateError
-from unimate_jax.model.config import DEFAULT_JOINT_BUCKETS
+from unimate_jax.skeleton import descriptors
 
 
 class LoaderError(UnimateError, ValueError):
     """A dataset or config the loader cannot use (no clips, no captions, bad sizes)."""
 
 
-def default_config():
-    """Loader settings (an ml_collections ConfigDict; `augment` holds `augment.default_config()`)."""
-    import ml_collections
+def settings_config():
+    """The loader's own settings (a training config's `data` section holds them, see
+    `train.config.data_config`); `augment` holds `augment.default_config()`."""
     return ml_collections.ConfigDict(dict(
-        global_batch_size=8,
         num_frames=60,
-        joint_buckets=DEFAULT_JOINT_BUCKETS,
         text_length=32,
         text_dim=32,  # width of the fallback HashingTextEncoder (match model text/name dims)
         alpha=0.5,
@@ -67,10 +68,17 @@ def default_config():
         augment=augment_lib.default_config(),
         canonicalize_windows=True,
         prefetch=0,  # grain reader threads; 0 = build batches in the calling thread
-        m=8,
-        max_hops=32,
-        max_depth=32,
     ))
+
+
+def default_config(*, global_batch_size: int = 8, joint_buckets=DEFAULT_JOINT_BUCKETS, m: int = 8,
+                   max_hops: int = 32, max_depth: int = 32):
+    """`settings_config()` plus the sizes the loader builds batches at: the global batch, the
+    joint buckets and the descriptor sizes (a trainer passes its `train` and `model` values)."""
+    config = settings_config()
+    config.update(dict(global_batch_size=int(global_batch_size), joint_buckets=tuple(joint_buckets), m=int(m),
+                       max_hops=int(max_hops), max_depth=int(max_depth)))
+    return config
 
 
 # --------------------------------------------------------------------------- text
@@ -164,8 +172,6 @@ def pad_frames(features: np.ndarray, num_frames: int):
 
 def recanonicalize(features: np.ndarray, skeleton, facing, fps: float = 30.0) -> np.ndarray:
     """Features of a cropped window re-expressed with its first root at the origin facing +z."""
-    from unimate_jax import motion
-
     anim = motion.decode(features, skeleton, fps=fps)
     can = motion.canonicalize(anim, augment_lib.as_facing_pair(facing), fps=fps)
     return motion.encode(can.animation, can.facing, canonical=False).astype(np.float32)
@@ -201,8 +207,6 @@ class Loader:
     # ---------------------------------------------------------------- deterministic pieces
     def joint_bucket(self, step: int) -> int:
         """Padded joint count of `step`: bucket of the global batch's largest possible skeleton."""
-        from unimate_jax.model.batch import joint_bucket
-
         cfg = self.config
         most = int(self._joint_counts[self.sampler.global_indices(step)].max())
         a = self._augment_config
@@ -225,8 +229,6 @@ class Loader:
         return hit
 
     def _clip(self, index: int, step: int, slot: int):
-        from unimate_jax.skeleton import descriptors
-
         cfg = self.config
         record = self.dataset[int(index)]
         rng = self.clip_rng(step, slot)
@@ -260,7 +262,9 @@ class Loader:
 
     def batch_at(self, step: int):
         """The `Batch` this process loads at `step` (pure function of seed, step, split)."""
-        from unimate_jax.model.batch import Batch, MotionBatch, build_skeleton_batch
+        # Imported here, not at the top: data.batch imports Flax (JAX), and configs import this
+        # module (through train.config) without JAX.
+        from unimate_jax.data.batch import Batch, MotionBatch, build_skeleton_batch
 
         cfg = self.config
         jb = self.joint_bucket(step)

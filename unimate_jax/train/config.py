@@ -10,8 +10,9 @@ from typing import Callable
 
 import ml_collections
 
+from unimate_jax.config_loading import int_arg, set_int
+from unimate_jax.data import loader  # numpy only: configs import this module, never JAX
 from unimate_jax.errors import ConfigError
-from unimate_jax.model.config import int_arg, set_int  # ml_collections only: no JAX
 
 # A bad train/data/mesh variant token or value; the old name of the one ConfigError.
 TrainConfigError = ConfigError
@@ -56,16 +57,12 @@ def train_config(**overrides) -> ml_collections.ConfigDict:
 
 
 def data_config(**overrides) -> ml_collections.ConfigDict:
-    """Where the clips come from + the loader's settings (`unimate_jax.data.loader.default_config`).
+    """Where the clips come from + the loader's settings (`unimate_jax.data.loader.settings_config`).
 
     The loader's batch size, joint buckets and descriptor sizes are not here: they are
-    `train.batch_size` and the `model` section's values (see `unimate_jax.train.task`).
+    `train.batch_size` and the `model` section's values (`train.task.loader_config`).
     """
-    from unimate_jax.data import loader  # numpy only
-
-    d = loader.default_config()
-    for key in ("global_batch_size", "joint_buckets", "m", "max_hops", "max_depth"):
-        del d[key]
+    d = loader.settings_config()
     d.dir = ""                      # preprocessed shards; "" -> generated + cached procedural zoo
     d.text_encoder = "flan-t5-base"  # or "minilm", a local HF directory, or "hashing" (CPU tests)
     d.zoo_families = ()             # () -> every family

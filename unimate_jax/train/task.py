@@ -18,9 +18,6 @@ from typing import Any, Iterator
 from unimate_jax.errors import UnimateError
 from unimate_jax.fileio import json_hash
 
-# Keys of `config.data` that are the loader's own settings (see data.loader.default_config);
-# batch size, joint buckets and descriptor sizes come from `train` / `model` instead.
-_FROM_MODEL = ("m", "max_hops", "max_depth", "joint_buckets")
 ASSETS = pathlib.Path(__file__).resolve().parents[1] / "assets"
 
 
@@ -178,15 +175,14 @@ def loader_config(config):
     """The loader's ConfigDict: `config.data`'s loader keys + batch/joint/descriptor sizes."""
     from unimate_jax.data import loader
 
-    lc = loader.default_config()
-    for key in lc.keys():
-        if key in config.data and key not in _FROM_MODEL:
+    mc = config.model
+    lc = loader.default_config(global_batch_size=int(config.train.batch_size), joint_buckets=mc.joint_buckets,
+                               m=mc.m, max_hops=mc.max_hops, max_depth=mc.max_depth)
+    for key in loader.settings_config().keys():
+        if key in config.data:
             lc[key] = config.data[key]
-    for key in _FROM_MODEL:
-        lc[key] = config.model[key]
     if "augment" in lc and "m" in lc.augment:
         lc.augment.m = config.model.m
-    lc.global_batch_size = int(config.train.batch_size)
     return lc
 
 
