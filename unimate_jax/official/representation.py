@@ -1,0 +1,202 @@
+"""The released models' motion representation ("unimate", 12 numbers per joint per frame).
+
+Per joint and frame: facing-relative position (3; the root's row is [0, height, 0]) | 6D rotation
+(6; slot j holds the rest-relative local rotation of j's parent, slot 0 the frame's facing
+rotation) | velocity (3; the global displacement to the next frame, in that frame's facing frame).
+F poses give F - 1 feature frames. 6D = the first two columns of the rotation matrix.
+
+- `encode(rig, animation, start=0)` -> (normalised, raw), each (1, J, 12, 60): the 60-frame
+  window at feature frame `start`, realigned to face +Z at its first frame when start > 0;
+- `decode(rig, features, route="fk")` -> (T, J, 3) canonical-frame positions;
+- `to_animation(rig, features)` -> our `Animation` on the asset's skeleton, frame and units.
+The data pipeline's curation (static-end trimming, activity filters, the 200-frame clip cap) is
+not applied: a user's clip is taken as the clip.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from unimate_jax import rotations as rot
+from unimate_jax.animation import Animation
+from unimate_jax.official.rig import OfficialRigError, Rig, facing_rotation, world_positions
+
+WINDOW = 60
+_ID6 = np.array([1.0, 0.0, 0.0, 0.0, 1.0, 0.0])
+
+
+def _qmul(a, b):
+    return rot.quat_mul(a, b)
+
+
+def _qinv(q):
+    return rot.quat_conj(q)
+
+
+def canonical_motion(rig: Rig, animation: Animation) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The clip in the canonical frame: (local rotations (F, J, 4), global positions (F, J, 3),
+    facing rotations (F, 4)), canonical order, after the frame-rate halving.
+
+    Facing and XZ centring come from the clip's own first frame, the scale from the rest pose,
+    the ground from the clip's lowest joint over all frames. Non-root joints use the rest offsets.
+    """
+    skel = animation.skeleton
+    if skel.num_joints != rig.num_joints or tuple(skel.names) != tuple(rig.skeleton.names):
+        raise OfficialRigError(f"the clip's skeleton ({skel.num_joints} joints) is not the rig's "
+                               f"({rig.num_joints} joints)")
+    _, step = _step_for(rig, animation.fps)
+    rots = animation.rotations[::step][:, rig.order]
+    root = animation.root_positions[::step]
+    offsets = skel.offsets[rig.order]
+    r, l = rig.face
+    f = rots.shape[0]
+    trans = np.broadcast_to(offsets, (f,) + offsets.shape).copy()
+    trans[:, 0] = root
+    first = world_positions(rig.parents, rots[:1], trans[:1])[0]
+    q = facing_rotation(first, r, l, rig.body_axis)
+    rots = rots.copy()
+    rots[:, 0] = _qmul(np.broadcast_to(q, (f, 4)), rots[:, 0])
+    root = rot.quat_apply(np.broadcast_to(q, (f, 4)), root)
+    root = root - root[0] * np.array([1.0, 0.0, 1.0])
+    trans = trans * rig.scale
+    trans[:, 0] = root * rig.scale
+    glob = world_positions(rig.parents, rots, trans)
+    glob[..., 1] -= glob[..., 1].min()
+    glob[..., 1] -= glob[..., 1].min()          # the loader grounds each clip once more
+    facing = facing_rotation(glob, r, l, rig.body_axis)
+    return rots, glob, facing
+
+
+def _step_for(rig: Rig, fps):
+    from unimate_jax.official.rig import frame_step
+    return frame_step(fps)
+
+
+def features(rig: Rig, rots, glob, facing) -> np.ndarray:
+    """(F - 1, J, 12) raw features of a canonical clip (see the module docstring)."""
+    f, j = rots.shape[:2]
+    tq = np.tile([1.0, 0, 0, 0], (j, 1))
+    tq[0] = rig.rest_rotation
+    # Rest-relative local rotations: root q * t0^-1, others t0 q t0^-1 (the rest root turn).
+    rebased = np.empty_like(rots)
+    rebased[:, 0] = _qmul(rots[:, 0], _qinv(np.broadcast_to(tq[0], (f, 4))))
+    t0 = np.broadcast_to(tq[0], (f, j - 1, 4))
+    rebased[:, 1:] = _qmul(_qmul(t0, rots[:, 1:]), _qinv(t0))
+    six = rot.quat_to_rot6d(rebased)
+    slots = np.empty_like(six)
+    slots[:, 1:] = six[:, rig.parents[1:]]
+    slots[:, 0] = rot.quat_to_rot6d(facing)
+    pos = glob.copy()
+    pos[..., 0] -= pos[:, :1, 0]
+    pos[..., 2] -= pos[:, :1, 2]
+    fj = np.broadcast_to(facing[:, None], (f, j, 4))
+    pos = rot.quat_apply(fj, pos)
+    vel = rot.quat_apply(fj[1:], glob[1:] - glob[:-1])
+    return np.concatenate([pos[:-1], slots[:-1], vel], axis=-1)
+
+
+def realign(clip, parents) -> np.ndarray:
+    """(T, J, 12) a cropped clip turned so its first frame's facing slot is the identity."""
+    clip = clip.copy()
+    r0 = rot.rot6d_to_matrix(clip[0, 0, 3:9])
+    clip[:, 0, 3:9] = rot.matrix_to_rot6d(rot.rot6d_to_matrix(clip[:, 0, 3:9]) @ r0.T)
+    for j in np.nonzero(np.asarray(parents)[1:] == 0)[0] + 1:
+        clip[:, j, 3:9] = rot.matrix_to_rot6d(r0 @ rot.rot6d_to_matrix(clip[:, j, 3:9]))
+    return clip
+
+
+def encode(rig: Rig, animation: Animation, start: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """(normalised, raw), each (1, J, 12, 60) float64, of the window at feature frame `start`.
+
+    Frames past the clip's end are zero (as the official loader pads); normalisation uses the
+    rig's family stats (root row the root stats).
+    """
+    feats = features(rig, *canonical_motion(rig, animation))
+    n = feats.shape[0]
+    if n < 1:
+        raise OfficialRigError("the clip needs at least 2 frames (after the frame-rate halving)")
+    if not 0 <= start < n:
+        raise OfficialRigError(f"start={start} is outside the clip's {n} feature frames")
+    clip = feats[start:start + WINDOW]
+    if start > 0:
+        clip = realign(clip, rig.parents)
+    norm = np.nan_to_num((clip - rig.mean) / rig.std)
+    pad = WINDOW - clip.shape[0]
+    if pad > 0:
+        clip = np.concatenate([clip, np.zeros((pad,) + clip.shape[1:])])
+        norm = np.concatenate([norm, np.zeros((pad,) + norm.shape[1:])])
+    return norm.transpose(1, 2, 0)[None], clip.transpose(1, 2, 0)[None]
+
+
+def _denormalise(rig: Rig, feats) -> np.ndarray:
+    """(slots or J, 12, T) normalised -> (T, J, 12) raw on the rig's joints."""
+    feats = np.asarray(feats, np.float64)
+    if feats.ndim == 4 and feats.shape[0] == 1:
+        feats = feats[0]
+    if feats.ndim != 3 or feats.shape[1] != 12 or feats.shape[0] < rig.num_joints:
+        raise OfficialRigError(f"features have shape {feats.shape}, expected (>= {rig.num_joints}, 12, T)")
+    x = feats[:rig.num_joints].transpose(2, 0, 1)
+    return x * rig.std + rig.mean
+
+
+def _root(data):
+    """(facing matrices (T, 3, 3), root positions (T, 3)) from the root rows (T, 12)."""
+    facing = rot.rot6d_to_matrix(data[:, 3:9])
+    step = np.zeros((data.shape[0], 3))
+    step[1:, [0, 2]] = data[:-1, [9, 11]]
+    world = np.einsum("tji,tj->ti", facing, step)          # facing^T @ step
+    pos = np.cumsum(world, axis=0)
+    pos[:, 1] = data[:, 1]
+    return facing, pos
+
+
+def _local_rotations(rig: Rig, data):
+    """(T, J, 3, 3) rest-relative local rotations from the 6D slots (leaves: identity)."""
+    t, j = data.shape[:2]
+    mats = np.broadcast_to(np.eye(3), (t, j, 3, 3)).copy()
+    slots = rot.rot6d_to_matrix(data[:, :, 3:9])
+    for c in range(1, j):
+        mats[:, rig.parents[c]] = slots[:, c]
+    return mats
+
+
+def decode(rig: Rig, feats, route: str = "fk") -> np.ndarray:
+    """(T, J, 3) canonical positions from normalised features (slots or J, 12, T).
+
+    route "fk": forward kinematics of the rotation slots on the rig's grounded rest offsets;
+    "ric": the position channels. Both take the root path from the integrated velocities.
+    """
+    data = _denormalise(rig, feats)
+    facing, root = _root(data[:, 0])
+    if route == "ric":
+        local = np.einsum("tji,tkj->tki", facing, data[:, 1:, :3])
+        local[..., 0] += root[:, None, 0]
+        local[..., 2] += root[:, None, 2]
+        return np.concatenate([root[:, None], local], axis=1)
+    if route != "fk":
+        raise OfficialRigError(f"unknown decoding route {route!r} (expected 'fk' or 'ric')")
+    mats = _local_rotations(rig, data)
+    trans = np.broadcast_to(rig.offsets, mats.shape[:2] + (3,)).copy()
+    trans[:, 0] = root
+    return world_positions(rig.parents, mats, trans)
+
+
+def to_animation(rig: Rig, feats, name: str = "unimate") -> Animation:
+    """An `Animation` on the asset's skeleton (its joint order, rest offsets, frame and units).
+
+    The canonical frame maps back through the rest pose's facing, centre, scale and ground; the
+    rotations undo the rest root turn; the clip plays at `rig.fps`.
+    """
+    data = _denormalise(rig, feats)
+    _, root = _root(data[:, 0])
+    mats = _local_rotations(rig, data)
+    q = rot.quat_to_matrix(rig.rest_rotation)
+    # canonical local rotations are t0 a t0^-1 (root: A0 t0^-1) with A0 = q_rest a0 in the
+    # canonical frame; map through the rest facing back to the asset's frame.
+    local = np.einsum("ij,tkjl,lm->tkim", q.T, mats, q)
+    local[:, 0] = np.einsum("ij,tjl,lm->tim", q.T, mats[:, 0], q)
+    pos = (root + np.array([0.0, rig.ground, 0.0])) / rig.scale + rig.rest_centre
+    pos = pos @ q                                  # q^T applied to each row
+    quats = rot.quat_standardize(rot.matrix_to_quat(local))
+    out = np.zeros_like(quats)
+    out[:, rig.order] = quats
+    return Animation(rig.skeleton, out, pos, float(rig.fps), name=name)
