@@ -185,3 +185,16 @@ def test_bad_input():
     _one_line_error(lambda: condition(anon, make_model(), embed, face=("bone3", "nope")), "'nope'")
     _one_line_error(lambda: condition(anim, make_model(), embed, family="zoo"), "'zoo'", "objaverse")
     _one_line_error(lambda: condition(anim, make_model(), lambda t: np.zeros((len(t), 5))), "768")
+
+
+def test_name_cleaning_matches_the_official_rules():
+    """287 names (the official comments' hard cases and every zoo naming style) clean as the
+    official rule-based cleaner cleans them."""
+    from unimate_jax.official import clean_name
+    with np.load(DATA / "official_rigs" / "names.npz") as z:
+        raw, ref = [str(n) for n in z["raw"]], [str(n) for n in z["clean"]]
+    ours = [clean_name(n) for n in raw]
+    bad = [(r, o, c) for r, o, c in zip(raw, ours, ref) if o != c]
+    assert not bad, bad[:10]
+    assert len(set(ref)) > 60          # a real spread of labels, not a pass-through
+    assert clean_name("mixamorig:LeftUpLeg") == "Left Thigh" and clean_name("Bip01_R_Calf") == "Right Shin"

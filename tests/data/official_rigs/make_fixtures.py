@@ -43,6 +43,28 @@ RIGS = (
 )
 
 
+# Names the official comments single out as hard cases, plus the zoo's naming styles (added at
+# generation time): the official cleaner's labels for them are saved in names.npz.
+HARD_NAMES = (
+    "thumb.01.R_037", "Bone.005.R", "spine_01.x", "Index.R.001_013_6", "LLeg.R_08",
+    "LB_R_Shoulder_DEF", "r_index_00_L_049", "Finger1Metacarpal", "Finger5Tip", "Finger0",
+    "Finger01", "Finger21", "Finger4Nub", "Bone018(mirrored)_079", "Bone001(mirrored)", "Bone12",
+    "RenWu2:Head", "candi_aaaaaa2:LeftArm", "NPC_L_Jiggle01", "NPC_Arm1", "NPC_R_Leg2",
+    "ElkFemur", "ElkREar", "jt_Spine1_C", "jt_Tail03x", "jt_L_Thigh", "sippo3", "R_momo",
+    "munabireR", "kosi", "mixamorig:LeftShoulder.R", "mixamorig7:RightHandIndex2",
+    "MIXAMORIG_Head", "r_toe.L", "LThigh", "RArm", "ROOT_01", "RIG_01", "LEG", "LP1:Head",
+    "Bip01 L UpperArm", "Bip002 R Calf", "Bip001LThigh", "BN_Bip01_Pelvis", "Bip01-Spine1",
+    "Sabrecat_Tail0_Tal0_", "Sabrecat_Other_", "MagicEffectsNode", "_00", "12", "joint16.001",
+    "internal50.L", "l_foreleg_jnt01", "IndexDistal", "thumb_proximal_l", "Ponytail2",
+    "Xtra_Hair01", "HeadTop_End", "Crab_pincers", "Tail01x", "EyesBlue_2", "BN_P", "R_LWing",
+    "Spine_Tail", "Head1Jaw", "Head_Muzzle", "Head_Brain", "b_Spine_Spine", "Left_Ear",
+    "right_hand", "Hand_L", "Toe_R_02", "LeftHandThumb1", "RightToeBase", "Toe0Nub",
+    "UpperLeg.L", "Bn_Neck", "Preset01_Jaw", "Mutant:Spine", "Sif:LeftLeg", "Base Human Neck",
+    "IK_Chain01", "locator2", "Trajectory", "FrontLeg4End", "SpineL", "dorsal_03", "tunge2",
+    "", "  ", "L", "_R_", "Bone", "shippoA",
+)
+
+
 def token_vectors(text: str) -> np.ndarray:
     """(L, 768) one seeded-hash vector per whitespace word (the tests use the same function)."""
     rows = []
@@ -230,7 +252,18 @@ def main():
     stats = load_stats(ROOT / "tests/data/official/uniml3d_f60_v2/dataset_stats.npy")
     out_dir = pathlib.Path(args.out)
     with tempfile.TemporaryDirectory() as tmp:
-        zoo = zoo_clips(pathlib.Path(tmp))
+        import subprocess
+        subprocess.run([sys.executable, "-m", "unimate_jax.cli", "zoo", "--out", f"{tmp}/names",
+                        "--clips-per-family", "1", "--skeletons-per-family", "3", "--frames", "2",
+                        "--seed", "5", "--name-styles", "mixamo", "max_biped", "truebones", "cmu",
+                        "blender", "unreal", "maya_hik", "unnamed"], check=True, capture_output=True)
+        zoo_names = sorted({n for p in pathlib.Path(tmp, "names").rglob("*.bvh")
+                            for n in load(p).skeleton.names})
+        raw = list(HARD_NAMES) + [n for n in zoo_names if n not in HARD_NAMES]
+        np.savez_compressed(out_dir / "names.npz", raw=np.array(raw),
+                            clean=np.array([clean_rule(n) for n in raw]))
+        print(f"names: {len(raw)}")
+        zoo = zoo_clips(pathlib.Path(tmp, "rigs"))
         for name, src, family, prompt, fps in RIGS:
             path = zoo[src[4:]] if isinstance(src, str) and src.startswith("zoo:") else src
             anim = load(path).animations[0]
