@@ -105,3 +105,39 @@ def test_bad_input():
     _, other, _ = rig_of("spider")
     with pytest.raises(OfficialRigError, match="skeleton"):
         encode(rig, other)
+
+
+def test_condition_and_encode_feed_the_converted_model():
+    """A rig's cond and encoded clip drive the converted (random-weight) full-cross-attention
+    fixture model: the forward runs on them and its output decodes and maps back to the asset."""
+    import json
+    import pathlib
+    from unimate_jax.animation import Animation
+    from unimate_jax.official import OfficialModel, forward, from_state_dict, model_config
+    from unimate_jax.official.checkpoint import read_state_dict
+    from unimate_jax.official.stats import load_stats
+    from unimate_jax.skeleton import Skeleton
+    from test_official_condition import embed_tokens
+
+    fam = pathlib.Path(__file__).parent / "data/official/uniml3d_f60_v2_full_cross_attn"
+    cfg = model_config(json.loads((fam / "config.json").read_text()))
+    params = from_state_dict(read_state_dict(next((fam / "checkpoints").glob("*.pt"))).tensors, cfg.model)
+    model = OfficialModel(cfg, params, load_stats(fam / "dataset_stats.npy"), fam.name)
+    slots = cfg.model.joint_buckets[-1]
+    names = ["Hips", "Spine", "LeftUpLeg", "RightUpLeg", "Head", "LeftFoot"][:slots]
+    parents = [0, 0, 0, 0, 1, 2][:slots]
+    offsets = np.array([[0, 1, 0], [0, .3, 0], [.1, -.1, 0], [-.1, -.1, 0], [0, .3, 0], [0, -.8, 0]])[:slots]
+    t = np.linspace(0, 2, 20)
+    rots = np.zeros((20, slots, 4))
+    rots[..., 0] = 1.0
+    rots[:, 2] = np.stack([np.cos(t / 2), np.sin(t / 2), 0 * t, 0 * t], -1)
+    anim = Animation(Skeleton(parents, offsets, names), rots, np.c_[t, np.ones(20), 0 * t], 30.0)
+    cond, rig = condition(anim, model, embed, family="objaverse", prompt="a figure kicks",
+                          embed_tokens=embed_tokens)
+    norm, _ = encode(rig, anim)
+    x = np.zeros((1, slots, 12, 60), np.float32)
+    x[:, :rig.num_joints] = norm
+    out = forward(model, x, np.array([0.5]), cond)
+    assert out.shape == (1, slots, 12, 60) and np.isfinite(out).all()
+    assert decode(rig, out[0]).shape == (60, rig.num_joints, 3)
+    assert to_animation(rig, out[0]).rotations.shape == (60, rig.num_joints, 4)
