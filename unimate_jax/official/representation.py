@@ -18,10 +18,9 @@ import numpy as np
 
 from unimate_jax import rotations as rot
 from unimate_jax.animation import Animation
-from unimate_jax.official.rig import OfficialRigError, Rig, facing_rotation, world_positions
+from unimate_jax.official.rig import OfficialRigError, Rig, facing_rotation, frame_step, world_positions
 
 WINDOW = 60
-_ID6 = np.array([1.0, 0.0, 0.0, 0.0, 1.0, 0.0])
 
 
 def _qmul(a, b):
@@ -43,7 +42,7 @@ def canonical_motion(rig: Rig, animation: Animation) -> tuple[np.ndarray, np.nda
     if skel.num_joints != rig.num_joints or tuple(skel.names) != tuple(rig.skeleton.names):
         raise OfficialRigError(f"the clip's skeleton ({skel.num_joints} joints) is not the rig's "
                                f"({rig.num_joints} joints)")
-    _, step = _step_for(rig, animation.fps)
+    _, step = frame_step(animation.fps)
     rots = animation.rotations[::step][:, rig.order]
     root = animation.root_positions[::step]
     offsets = skel.offsets[rig.order]
@@ -64,11 +63,6 @@ def canonical_motion(rig: Rig, animation: Animation) -> tuple[np.ndarray, np.nda
     glob[..., 1] -= glob[..., 1].min()          # the loader grounds each clip once more
     facing = facing_rotation(glob, r, l, rig.body_axis)
     return rots, glob, facing
-
-
-def _step_for(rig: Rig, fps):
-    from unimate_jax.official.rig import frame_step
-    return frame_step(fps)
 
 
 def features(rig: Rig, rots, glob, facing) -> np.ndarray:
@@ -190,10 +184,9 @@ def to_animation(rig: Rig, feats, name: str = "unimate") -> Animation:
     _, root = _root(data[:, 0])
     mats = _local_rotations(rig, data)
     q = rot.quat_to_matrix(rig.rest_rotation)
-    # canonical local rotations are t0 a t0^-1 (root: A0 t0^-1) with A0 = q_rest a0 in the
-    # canonical frame; map through the rest facing back to the asset's frame.
+    # Canonical local rotations are q a q^-1 (q the rest facing, the T-pose root's rotation);
+    # the root's is q_clip a0 q^-1, read here as the rest facing's (q_clip = q): all a = q^-1 . q.
     local = np.einsum("ij,tkjl,lm->tkim", q.T, mats, q)
-    local[:, 0] = np.einsum("ij,tjl,lm->tim", q.T, mats[:, 0], q)
     pos = (root + np.array([0.0, rig.ground, 0.0])) / rig.scale + rig.rest_centre
     pos = pos @ q                                  # q^T applied to each row
     quats = rot.quat_standardize(rot.matrix_to_quat(local))

@@ -229,18 +229,6 @@ class Rig:
         p[0] = -1
         return p
 
-    @property
-    def canonical_offsets(self) -> np.ndarray:
-        """(J, 3) the asset's rest offsets, canonical order, scaled (root row excluded from use)."""
-        return self.skeleton.offsets[self.order] * self.scale
-
-    def rebase_rotation(self) -> np.ndarray:
-        """(J, 4) rest local rotations of the canonical T-pose (root: the facing rotation)."""
-        q = np.zeros((self.num_joints, 4))
-        q[:, 0] = 1.0
-        q[0] = self.rest_rotation
-        return q
-
 
 def frame_step(fps: float) -> tuple[int, int]:
     """(model fps, stride): integer rates of 60 or more are halved until below 60."""
