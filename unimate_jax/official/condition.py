@@ -5,9 +5,9 @@
 Text embedding is the caller's (tests pass their own; the CLI passes FLAN-T5-base):
   - `embed(texts) -> (N, D)`: the pooled embedding of each text (the masked mean of the encoder's
     last hidden state). Joint names always go through it.
-  - `embed_tokens(texts) -> (tokens (N, L, D), mask (N, L) bool)`, optional: the token rows. With
-    it, the prompt's cross-attention memory is its valid rows and its AdaLN vector their mean;
-    without it, the memory is the one pooled row `embed([prompt])`.
+  - `embed_tokens(texts) -> (tokens (N, L, D), mask (N, L) bool)`, optional: the token rows (the
+    encoder's last hidden state). With it, the prompt's cross-attention memory is its valid rows;
+    without it, the one pooled row `embed([prompt])`. The AdaLN vector is always `embed`'s.
 An empty prompt gives a zero vector, one zero token row and the mask [True] (the official collate
 keeps one valid position so attention stays finite; the zero vector is AdaLN's unconditional).
 """
@@ -73,9 +73,10 @@ def caption(prompt: str, embed, embed_tokens, width: int) -> dict:
         raise OfficialRigError(f"embed_tokens returned tokens {tokens.shape} and mask {mask.shape}, "
                                f"expected (1, L, {width}) and (1, L)")
     rows = tokens[0][mask[0]]
-    if rows.shape[0] == 0:
-        rows = tokens[0][:1]
-    return {"caption_emb": rows.mean(0, keepdims=True).astype(np.float32),
+    if rows.shape[0] == 0:          # an all-masked text is one zero row (as the official cache)
+        rows = np.zeros((1, width), np.float32)
+    # AdaLN reads the encoder's own pooled vector (the masked mean of the same rows).
+    return {"caption_emb": _embed_rows(embed, [prompt], width, "the caption"),
             "caption_tokens": rows[None], "caption_mask": np.ones((1, rows.shape[0]), bool)}
 
 
