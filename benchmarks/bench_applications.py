@@ -56,7 +56,7 @@ def main() -> int:
 
     from unimate_jax import applications as apps
     from unimate_jax import io
-    from unimate_jax.animate import Animator
+    from unimate_jax.inference import Animator
 
     rate = max(matmul_flops_per_s(sizes=(2048,)).values())
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")

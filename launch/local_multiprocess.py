@@ -8,9 +8,8 @@ Process i runs `launch/train.py <args> --coordinator-address 127.0.0.1:PORT --nu
 --process-id i` with `XLA_FLAGS=--xla_force_host_platform_device_count=<devices-per-process>`
 (other XLA_FLAGS are kept) and JAX_PLATFORMS=cpu. Process 0 prints to this terminal; the others log to
 `<workdir>/process_<i>.log`. If any process fails, the others are stopped and the first
-non-zero exit code is returned. The snake_case spellings of earlier versions
-(`--num_processes`, `--devices_per_process`) still work. This is a test harness for the
-multi-host code path (the same code runs under SLURM with one process per node).
+non-zero exit code is returned. This is a test harness for the multi-host code path (the same
+code runs under SLURM with one process per node).
 """
 from __future__ import annotations
 
@@ -42,10 +41,8 @@ def _workdir(train_args: list[str]) -> pathlib.Path | None:
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    # Kebab-case like `unimate`'s flags; the old snake_case spellings stay accepted.
-    p.add_argument("--num-processes", "--num_processes", dest="num_processes", type=int, default=2)
-    p.add_argument("--devices-per-process", "--devices_per_process", dest="devices_per_process",
-                   type=int, default=1)
+    p.add_argument("--num-processes", type=int, default=2)
+    p.add_argument("--devices-per-process", type=int, default=1)
     p.add_argument("--port", type=int, default=0, help="coordinator port (0 = pick a free one)")
     p.add_argument("train_args", nargs=argparse.REMAINDER, help="-- then the flags of launch/train.py")
     args = p.parse_args(argv)

@@ -1,10 +1,29 @@
-"""Shared test fixtures: the real Truebones chicken clips and random-tree animations."""
+"""Shared test fixtures: the real Truebones chicken clips and random-tree animations.
+
+Every cache the package reads (`$UNIMATE_CACHE`: text embeddings, the procedural zoo's shards;
+JAX's persistent compilation cache) goes to one temporary folder of the test session, set here
+before anything imports JAX, so the tests neither read nor fill the user's `~/.cache`.
+"""
 from __future__ import annotations
 
+import os
+import shutil
+import tempfile
 from pathlib import Path
 
 import numpy as np
 import pytest
+
+_CACHE = Path(tempfile.mkdtemp(prefix="unimate-test-cache-"))
+os.environ["UNIMATE_CACHE"] = str(_CACHE)
+os.environ["JAX_COMPILATION_CACHE_DIR"] = str(_CACHE / "xla")
+# As `unimate animate` sets it: the tiny samplers compile in well under JAX's default 1 s floor.
+os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0.2"
+
+
+def pytest_sessionfinish(session, exitstatus):
+    shutil.rmtree(_CACHE, ignore_errors=True)
+
 
 ROOT = Path(__file__).resolve().parents[1]
 CHICKEN_DIR = ROOT.parent / "shared/data/truebones_chicken"
@@ -54,17 +73,19 @@ def random_animation():
     return make_random_animation
 
 
-def make_tiny_model_file(path, frames: int = 8):
-    """A model file of configs/tiny.py with random weights and stats of the bundled chicken clip."""
+def make_tiny_model_file(path, frames: int = 8, sets=()):
+    """A model file of configs/tiny.py (with `--set`-style overrides) with random weights and the
+    stats of the bundled chicken clip."""
     import jax
 
-    from unimate_jax import io, model_file, motion
-    from unimate_jax.config_loading import load_config
+    from unimate_jax import io, motion
+    from unimate_jax.inference import model_file
+    from unimate_jax.config_loading import apply_overrides, load_config
     from unimate_jax.model.tadit import TADiT, init_params
     from unimate_jax.model.toy import perturb_zero_params
     from unimate_jax.model.fingerprint import fingerprint
 
-    config = load_config(str(ROOT / f"configs/tiny.py:frames={frames}"))
+    config = apply_overrides(load_config(str(ROOT / f"configs/tiny.py:frames={frames}")), list(sets))
     params = init_params(TADiT(config.model), jax.random.key(1))
     # Random weights give ~zero velocity at init (AdaLN-Zero); a small perturbation makes the
     # output depend on the text, the noise and the rig, as a trained model's does.
@@ -82,6 +103,6 @@ def tiny_model(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def animator(tiny_model):
-    from unimate_jax.animate import Animator
+    from unimate_jax.inference import Animator
 
     return Animator.load(tiny_model)

@@ -1,4 +1,4 @@
-"""`unimate_jax.animate` and `unimate_jax.model_file` on a tiny random model (mechanics, not quality).
+"""`unimate_jax.inference` (Animator, model file) on a tiny random model (mechanics, not quality).
 
 Quality of the shipped model is tested in test_default_model.py.
 """
@@ -7,15 +7,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from unimate_jax.animate import AnimateError, Animator, Request, clip_noise
+from unimate_jax.inference import model_file
+from unimate_jax.inference.animator import Animator, clip_noise
+from unimate_jax.inference.request import AnimateError, Request
 
 from conftest import CHICKEN_BVH as CHICKEN
+from conftest import make_tiny_model_file
 
 
 # ----------------------------------------------------------------------------- model file
 def test_model_file_round_trip(tiny_model, tmp_path):
-    from unimate_jax import model_file
-
     mf = model_file.load(tiny_model)
     copy = tmp_path / "copy.npz"
     model_file.save(copy, mf.params, mf.stats, mf.config, mf.fingerprint, step=7, source="copy")
@@ -30,8 +31,6 @@ def test_model_file_round_trip(tiny_model, tmp_path):
 
 
 def test_model_file_refuses_foreign_and_damaged_files(tiny_model, tmp_path):
-    from unimate_jax import model_file
-
     with pytest.raises(model_file.ModelFileError, match="not found"):
         model_file.load(tmp_path / "missing.npz")
     junk = tmp_path / "junk.npz"
@@ -54,13 +53,31 @@ def test_model_file_refuses_foreign_and_damaged_files(tiny_model, tmp_path):
 
 
 def test_workdir_without_checkpoints_is_refused(tmp_path):
-    from unimate_jax import model_file
+    from unimate_jax.train.export import from_workdir, resolve
 
     with pytest.raises(model_file.ModelFileError, match="not a training workdir"):
-        model_file.resolve(tmp_path)
+        resolve(tmp_path)
+    with pytest.raises(model_file.ModelFileError, match="not a training workdir"):
+        from_workdir(tmp_path)
+    # The inference layer opens model files only; a folder names the trainer's reader.
+    with pytest.raises(model_file.ModelFileError, match="train.export.from_workdir"):
+        Animator.load(tmp_path)
 
 
 # ----------------------------------------------------------------------------- animator
+def test_a_model_of_the_hashing_text_encoder_animates(tmp_path):
+    """data.text_encoder="hashing" (docs/training.md): prompts are checked and embedded by the
+    hashing encoder itself, which has no tokenizer behind it."""
+    path = make_tiny_model_file(tmp_path / "hashing.npz", sets=["data.text_encoder='hashing'"])
+    animator = Animator.load(path)
+    assert animator.model_file.config.data.text_encoder == "hashing"
+    a, b = animator.animate(CHICKEN, ["walks forward", "jumps up high"], steps=2)
+    assert a.num_frames == 8 and np.isfinite(a.rotations).all()
+    assert not np.allclose(a.rotations, b.rotations)  # the prompt reaches the model
+    with pytest.raises(AnimateError, match="the prompt has 40 tokens; the model reads at most 32"):
+        animator.animate(CHICKEN, "walk " * 40, steps=1)
+
+
 def test_clip_noise_depends_on_seed_and_sample_only():
     a = clip_noise(3, 1, 8, 5, 16)
     b = clip_noise(3, 1, 8, 5, 32)
@@ -104,10 +121,10 @@ def test_same_seed_same_clip_and_batching_does_not_change_a_clip(animator):
     # Chunks of batch_size 4: five requests run as one chunk of 4 and a last one of 1, padded to
     # the next power of two (1), not to 4; the clip is the same in every chunking.
     five = [Request(rig, "walks forward", 5, k, 8) for k in (1, 2, 3, 4)] + [reqs[2]]
-    before = set(animator._compiled)
+    before = animator.compiled_shapes()
     chunked = animator.generate(five, steps=3, batch_size=4)
-    assert {k[0][0] for k in set(animator._compiled) - before} <= {1, 4}
-    assert any(k[0][0] == 1 and k[2] == 3 for k in animator._compiled)
+    assert {k[0][0] for k in animator.compiled_shapes() - before} <= {1, 4}
+    assert any(k[0][0] == 1 and k[2] == 3 for k in animator.compiled_shapes())
     np.testing.assert_allclose(chunked[4].rotations, alone.rotations, atol=1e-5)
 
 
@@ -147,7 +164,8 @@ def test_decode_inverts_the_training_canonicalisation(animator):
     rig = animator.prepare(clip.skeleton)
     feats = motion.encode(clip, rig.facing)
     x = animator.stats.normalize(feats)
-    back = animator._decode(np.asarray(x, np.float32), Request(rig, "walks", 0, 0, 8))
+    back, report = animator.decode(np.asarray(x, np.float32), Request(rig, "walks", 0, 0, 8))
+    assert report is None  # foot locking is off
     np.testing.assert_allclose(kinematics.world_positions(back), kinematics.world_positions(clip),
                                atol=1e-3 * rig_src.size)
 

@@ -1,4 +1,4 @@
-"""`unimate animate`, `unimate sample` and `unimate export` end to end (tiny random model).
+"""`unimate animate` and `unimate sample` end to end (tiny random model).
 
 The commands run in-process through `unimate_jax.cli.main` so the compiled sampler is shared
 (the persistent compilation cache makes each new Animator cheap).
@@ -135,14 +135,14 @@ def _unskinned_glb(path):
                                   "missing_checkpoint", "foreign_checkpoint", "unwritable_out",
                                   "bad_suffix", "nan_rig", "missing_asset"])
 def test_bad_input_is_one_error_line_and_keeps_existing_outputs(capsys, tiny_model, tmp_path, case):
-    out = tmp_path / "existing.glb"
-    out.write_bytes(b"precious")
+    existing = tmp_path / "existing.glb"
     asset, prompt, ckpt = DEMO_GLB, "walks forward", tiny_model
+    if case == "too_many_joints":
+        asset, existing = _chain_bvh(tmp_path / "chain.bvh", 140), tmp_path / "existing.bvh"
+    existing.write_bytes(b"precious")
+    out = existing
     if case == "no_skin":
         asset = _unskinned_glb(tmp_path / "box.glb")
-    elif case == "too_many_joints":
-        asset, out = _chain_bvh(tmp_path / "chain.bvh", 140), tmp_path / "existing.bvh"
-        out.write_bytes(b"precious")
     elif case == "empty_prompt":
         prompt = " "
     elif case == "long_prompt":
@@ -166,8 +166,9 @@ def test_bad_input_is_one_error_line_and_keeps_existing_outputs(capsys, tiny_mod
     lines = [l for l in err.strip().splitlines() if l.startswith("error:")]
     assert rc == 2 and len(lines) == 1, (case, err)
     assert "Traceback" not in err
-    if out.exists():
-        assert out.read_bytes() == b"precious"
+    assert existing.read_bytes() == b"precious"  # a failed run never touches an output
+    if out != existing:
+        assert not out.exists()
     expected = {"no_skin": "skin", "too_many_joints": "140 joints", "empty_prompt": "empty prompt",
                 "long_prompt": "at most 32", "missing_checkpoint": "not found",
                 "foreign_checkpoint": "not a unimate model file", "unwritable_out": "does not exist",

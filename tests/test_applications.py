@@ -12,7 +12,7 @@ import pytest
 from conftest import CHICKEN_BVH, DEMO_GLB
 from unimate_jax import applications as apps
 from unimate_jax import io, joint_groups, kinematics
-from unimate_jax.animate import Request
+from unimate_jax.inference.request import Request
 
 TOL = 1e-9  # held poses: float64 round trips, relative to the rig's topology diameter
 
@@ -290,7 +290,7 @@ def test_caption_of_reads_the_caption_file_next_to_the_motion(tmp_path):
 
 # ----------------------------------------------------------------------------- bad input
 def test_bad_inputs_are_application_errors(animator, chicken_rig, tmp_path):
-    from unimate_jax.animate import AnimateError
+    from unimate_jax.inference.request import AnimateError
 
     with pytest.raises(apps.ApplicationError, match="outside the 8-frame clip"):
         apps.keyframe_plan(animator, chicken_rig, "walks", CHICKEN_BVH, [0, 30])

@@ -97,8 +97,8 @@ def _main_one_line(args):
 
 
 def test_model_info_counts_params_and_flops():
-    out = run_cli("model-info", "--config", "configs/tiny.py", "--frames", "8", "--joints", "10", "--json",
-                  cwd=ROOT)
+    out = run_cli("model-info", "--config", ROOT / "configs/tiny.py", "--frames", "8", "--joints", "10",
+                  "--json")
     assert out.returncode == 0, out.stderr
     info = json.loads(out.stdout)
     assert (info["batch"], info["frames"], info["joints"]) == (1, 8, 16)  # 10 joints -> bucket 16
@@ -111,7 +111,7 @@ def test_model_info_counts_params_and_flops():
     shapes = param_shapes(TADiT(load_config(str(ROOT / "configs/tiny.py")).model))
     assert info["params"] == sum(int(np.prod(x.shape)) for x in jax.tree.leaves(shapes))
     assert info["flops"] > 0
-    text = run_cli("model-info", "--config", "configs/tiny.py", "--frames", "8", cwd=ROOT)
+    text = run_cli("model-info", "--config", ROOT / "configs/tiny.py", "--frames", "8")
     assert text.returncode == 0 and f"params: {info['params']:,}" in text.stdout
 
 
@@ -153,28 +153,25 @@ def test_train_validates_the_model_after_set_overrides(tmp_path, override, messa
     assert not (tmp_path / "w").exists()
 
 
-def test_multi_word_flags_are_kebab_case_with_the_snake_case_alias():
-    from unimate_jax.train import loop
+def test_multi_word_flags_are_kebab_case_only():
+    from unimate_jax.cli import train
 
-    parser = loop.build_parser()
+    parser = train.build_parser()
     base = ["--config", "c.py", "--workdir", "w"]
     new = parser.parse_args(base + ["--coordinator-address", "h:1", "--num-processes", "2", "--process-id", "1"])
-    old = parser.parse_args(base + ["--coordinator_address", "h:1", "--num_processes", "2", "--process_id", "1"])
-    assert vars(new) == vars(old)
     assert (new.coordinator_address, new.num_processes, new.process_id) == ("h:1", 2, 1)
-    # every multi-word flag of every `unimate` command is kebab-case first
-    import importlib
+    rc, lines, _ = _main_one_line(["train", *base, "--num_processes", "2"])
+    assert rc == 2 and len(lines) == 1 and "unrecognized arguments: --num_processes 2" in lines[0], lines
+    # every multi-word flag of every `unimate` command is kebab-case, with no other spelling
+    from unimate_jax.cli import COMMANDS, command
+    for name in COMMANDS:
+        for flags in _long_flags(command(name)):
+            assert all("_" not in flag for flag in flags), f"unimate {name}: {flags}"
 
-    from unimate_jax.cli import COMMANDS
-    for name, (target, _) in COMMANDS.items():
-        module_name, _, func = target.partition(":")
-        for flag in _long_flags(importlib.import_module(module_name), func or "main", name):
-            assert "_" not in flag, f"unimate {name}: {flag}"
 
-
-def _long_flags(module, func, name):
-    """The first long spelling of each option of `unimate NAME` (parsers built by calling
-    `--help` with argparse patched to record them)."""
+def _long_flags(main):
+    """The long spellings of each option of a command's `main(argv)` (its parsers, built by
+    calling `--help` with argparse patched to record them)."""
     import argparse
     import contextlib
     import io as stdio
@@ -186,17 +183,13 @@ def _long_flags(module, func, name):
         for action in self._actions:
             longs = [o for o in action.option_strings if o.startswith("--")]
             if longs and longs[0] != "--help":
-                seen.append(longs[0])
+                seen.append(longs)
         raise SystemExit(0)
 
     argparse.ArgumentParser.parse_args = record
     try:
         with contextlib.redirect_stdout(stdio.StringIO()), pytest.raises(SystemExit):
-            if name == "inspect":
-                from unimate_jax.cli import inspect_main
-                inspect_main(["--help"])
-            else:
-                getattr(module, func)(["--help"])
+            main(["--help"])
     finally:
         argparse.ArgumentParser.parse_args = original
     return seen

@@ -9,8 +9,9 @@ import pytest
 
 from conftest import CHICKEN_BVH, DEMO_GLB
 from unimate_jax import io, kinematics, motion
-from unimate_jax.animate import Request
 from unimate_jax.cli import main
+from unimate_jax.inference.decode import decode_clip
+from unimate_jax.inference.request import Request
 
 
 @pytest.fixture
@@ -35,11 +36,8 @@ def _decode(animator, clip, lock: bool, known_mask=None):
     x = np.asarray(animator.stats.normalize(motion.encode(clip, rig.facing)), np.float32)
     known = None if known_mask is None else x.astype(np.float64)
     req = Request(rig, "walks", 0, 0, clip.num_frames, known, known_mask)
-    animator.foot_lock = lock
-    try:
-        return animator._decode_clip(x, req)
-    finally:
-        animator.foot_lock = False
+    return decode_clip(x, req, animator.stats, root_trajectory=animator.root_trajectory,
+                       ground_clamp=animator.ground_clamp, foot_lock=lock)
 
 
 def _bone_lengths(clip):

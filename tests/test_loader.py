@@ -7,6 +7,8 @@ import pytest
 
 from unimate_jax.data import loader as loader_lib
 from unimate_jax.data import sampler as sampler_lib
+from unimate_jax.text import TextEncoderError
+from unimate_jax.text.hashing import HashingTextEncoder, fit_text
 
 from conftest import CHICKEN_BVH
 
@@ -180,7 +182,7 @@ def test_unaugmented_batch_matches_records(dataset):
         assert starts
         d = descriptors(rec.skeleton, 8, rec.standard_names)
         np.testing.assert_array_equal(batch.skeleton.relations[r, :jn, :jn], d.relations)
-        emb = loader_lib.HashingTextEncoder().embed(list(rec.standard_names))
+        emb = HashingTextEncoder().embed(list(rec.standard_names))
         np.testing.assert_allclose(batch.skeleton.name_emb[r, :jn], emb, atol=1e-6)
 
 
@@ -307,14 +309,14 @@ def test_augmentation_reaches_batches(dataset):
 
 
 def test_text_interfaces():
-    enc = loader_lib.HashingTextEncoder(dim=16)
+    enc = HashingTextEncoder(dim=16)
     tok, mask = enc.encode(["a dog runs", "A dog runs fast!"])
     assert tok.shape == (2, 4, 16) and mask.sum(1).tolist() == [3, 4]
     np.testing.assert_array_equal(tok[0, :3], tok[1, :3])  # same words, same vectors
     e = enc.embed(["a dog runs", "a dog runs fast", "the lamp rotates"])
     assert e[0] @ e[1] > e[0] @ e[2]
     np.testing.assert_allclose(np.linalg.norm(e, axis=-1), 1.0, rtol=1e-6)
-    with pytest.raises(loader_lib.LoaderError, match="empty"):
+    with pytest.raises(TextEncoderError, match="empty"):
         enc.embed([" "])
     with pytest.raises(loader_lib.LoaderError, match="no encode/embed methods"):
         loader_lib._text_interface(object())
@@ -336,7 +338,7 @@ def test_real_text_encoder_through_embedding_cache(dataset, tmp_path):
     assert batch.motion.text_tokens.shape == (4, 8, encoder.dim)
     for r, i in enumerate(ld.sampler[0]):
         rec = dataset[i]
-        options = [loader_lib.fit_text(*cache.encode([c]), 8) for c in rec.captions]
+        options = [fit_text(*cache.encode([c]), 8) for c in rec.captions]
         assert any(np.allclose(batch.motion.text_tokens[r], t[0], atol=1e-6)
                    and (batch.motion.text_mask[r] == m[0]).all() for t, m in options)
         jn = rec.skeleton.num_joints

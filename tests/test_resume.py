@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
+TINY = str(ROOT / "configs" / "tiny.py")
 STEPS, EVERY = 40, 5
 SETS = ["data.zoo_families=('biped','snake','crab','fish')", "data.zoo_clips_per_family=2",
         "model.joint_buckets=(64,)", "train.batch_size=8", "train.log_every=1",
@@ -26,7 +27,7 @@ def _env(cache):
 
 
 def _train_cmd(workdir, steps=STEPS, extra=()):
-    cmd = [sys.executable, str(ROOT / "launch" / "train.py"), "--config", "configs/tiny.py",
+    cmd = [sys.executable, str(ROOT / "launch" / "train.py"), "--config", TINY,
            "--workdir", str(workdir), "--steps", str(steps)]
     for s in (*SETS, *extra):
         cmd += ["--set", s]
@@ -117,10 +118,9 @@ def test_foreign_checkpoint_and_unknown_key_are_one_line_errors(runs, cache, cap
 
     monkeypatch.setenv("UNIMATE_CACHE", str(cache))
     before = (runs["full"] / "metrics.jsonl").read_text()
-    args = ["train", "--config", "configs/tiny.py", "--workdir", str(runs["full"]), "--steps", "50"]
+    args = ["train", "--config", TINY, "--workdir", str(runs["full"]), "--steps", "50"]
     for s in SETS:
         args += ["--set", s]
-    monkeypatch.chdir(ROOT)
     assert cli.main(args + ["--set", "model.d_model=64"]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("error: ") and "another model" in err and "\n" not in err
@@ -136,8 +136,8 @@ import jax, numpy as np
 from unimate_jax.config_loading import load_config, apply_overrides
 from unimate_jax.train import loop, task, checkpoint
 
-sets, work = json.loads(sys.argv[1]), pathlib.Path(sys.argv[2])
-config = apply_overrides(load_config("configs/tiny.py"), sets + ["train.steps=12", "train.checkpoint_every=3"])
+sets, work, tiny = json.loads(sys.argv[1]), pathlib.Path(sys.argv[2]), sys.argv[3]
+config = apply_overrides(load_config(tiny), sets + ["train.steps=12", "train.checkpoint_every=3"])
 ds = task.open_dataset(config)
 real = task.make_batches(config, ds, start_step=0)
 
@@ -169,7 +169,7 @@ print(json.dumps(out))
 def test_nan_guard_stops_cleanly_and_keeps_last_checkpoint(cache, tmp_path):
     script = tmp_path / "nan.py"
     script.write_text(NAN_SCRIPT)
-    p = subprocess.run([sys.executable, str(script), json.dumps(SETS[:-2]), str(tmp_path / "w")],
+    p = subprocess.run([sys.executable, str(script), json.dumps(SETS[:-2]), str(tmp_path / "w"), TINY],
                        cwd=ROOT, env=_env(cache), capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, p.stderr[-3000:]
     out = json.loads(p.stdout.strip().splitlines()[-1])
@@ -177,3 +177,28 @@ def test_nan_guard_stops_cleanly_and_keeps_last_checkpoint(cache, tmp_path):
     assert "last checkpoint (step 6) is intact" in out["error"]
     assert out["steps"] == [3, 6] and out["pos"] == {"step": 6} and out["finite"]
     assert out["logged"] == list(range(1, 8))  # steps 1..7 logged, the bad step 8 never
+
+
+def test_a_hashing_encoder_run_exports_and_animates(cache, tmp_path, capsys, monkeypatch):
+    """data.text_encoder="hashing" (docs/training.md) end to end: `unimate train`, `unimate
+    export`, then `unimate animate` from the model file and from the workdir."""
+    from unimate_jax import cli, io
+
+    work, model = tmp_path / "hashing", tmp_path / "hashing.npz"
+    p = subprocess.run(_train_cmd(work, steps=2, extra=["data.text_encoder='hashing'"]), cwd=tmp_path,
+                       env=_env(cache), capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr[-3000:]
+    monkeypatch.setenv("UNIMATE_CACHE", str(cache))
+    assert cli.main(["export", "--workdir", str(work), "--out", str(model)]) == 0
+    assert f"wrote {model}: step 2," in capsys.readouterr().out
+    chicken = ROOT / "unimate_jax" / "assets" / "truebones_chicken" / "Chicken_Walk.bvh"
+    for checkpoint in (model, work):
+        out = tmp_path / f"{checkpoint.name}.bvh"
+        rc = cli.main(["animate", "--asset", str(chicken), "--prompt", "walks forward", "--out",
+                       str(out), "--checkpoint", str(checkpoint), "--steps", "2"])
+        stdout, err = capsys.readouterr()
+        assert rc == 0 and "Traceback" not in err, err
+        assert f"checkpoint: {checkpoint} (step 2," in stdout
+        clip = io.load_bvh(out)
+        assert clip.num_frames == 8 and np.isfinite(clip.rotations).all()
+

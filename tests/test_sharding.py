@@ -8,6 +8,7 @@ import sys
 import numpy as np
 import pytest
 
+from unimate_jax.errors import ConfigError
 from unimate_jax.train import config as train_config
 from unimate_jax.train import sharding
 
@@ -34,7 +35,7 @@ def test_variant_tokens_set_mesh_and_batch():
     assert (tuple(c.mesh.shape), c.train.batch_size, c.train.steps) == ((-1, 4, 1), 64, 7)
     model_config.apply_variants(c, "mesh=2x2x2", train_config.TRAIN_VARIANTS)
     assert tuple(c.mesh.shape) == (2, 2, 2)
-    with pytest.raises(train_config.TrainConfigError, match="mesh=DxFxT"):
+    with pytest.raises(ConfigError, match="mesh=DxFxT"):
         model_config.apply_variants(c, "mesh=2x2", train_config.TRAIN_VARIANTS)
 
 
@@ -155,7 +156,7 @@ def test_indivisible_batch_on_eight_devices_fails_before_work(eight_device_resul
 
 def test_two_processes_same_loss(eight_device_result, cache, tmp_path):
     work = tmp_path / "mp"
-    args = [sys.executable, str(ROOT / "launch" / "local_multiprocess.py"), "--num_processes", "2",
+    args = [sys.executable, str(ROOT / "launch" / "local_multiprocess.py"), "--num-processes", "2",
             "--", "--config", "configs/tiny.py", "--workdir", str(work), "--steps", "2",
             "--set", "train.compilation_cache=False"]
     for s in SETS:

@@ -312,7 +312,7 @@ def _any_encoder(kind, request):
     """Every kind of encoder the cache sits on: the loader's hashing encoder, TextEncoders over
     tiny random BERT and T5 modules (no checkpoint, no torch), and the packaged MiniLM."""
     if kind == "hashing":
-        from unimate_jax.data.loader import HashingTextEncoder
+        from unimate_jax.text.hashing import HashingTextEncoder
 
         return HashingTextEncoder(dim=16)
     if kind == "minilm":
@@ -363,7 +363,7 @@ def test_encoder_id_tracks_checkpoint_file(tiny_bert, tmp_path, minilm):
     _, path = tiny_bert
     for name in ("config.json", "model.safetensors"):
         (tmp_path / name).write_bytes((path / name).read_bytes())
-    from unimate_jax.text import Checkpoint
+    from unimate_jax.text.checkpoint import Checkpoint
 
     before = Checkpoint(tmp_path).fingerprint()
     os.utime(tmp_path / "model.safetensors", ns=(1, 1))

@@ -1,6 +1,7 @@
 """Training machinery: schedule, EMA, the jitted step (loss goes down, NaN guard), metrics, loop."""
 import json
 import math
+import pathlib
 
 import flax.linen as nn
 import jax
@@ -11,6 +12,9 @@ import pytest
 from unimate_jax.train import config as train_config
 from unimate_jax.train import optimizer, sharding, state as state_lib, step as step_lib
 from unimate_jax.train.metrics import MetricsWriter, format_metrics, read_metrics
+
+CONFIGS = pathlib.Path(__file__).resolve().parents[1] / "configs"
+TINY = str(CONFIGS / "tiny.py")
 
 
 class TinyMLP(nn.Module):
@@ -148,7 +152,7 @@ def test_custom_batches_without_stats_are_refused(tmp_path):
     from unimate_jax.config_loading import load_config
     from unimate_jax.train import loop
 
-    config = load_config("configs/tiny.py")
+    config = load_config(TINY)
     with pytest.raises(loop.TrainingError, match="needs stats="):
         loop.train_and_evaluate(config, tmp_path, batches=iter(()), stream=None)
     assert not any(tmp_path.iterdir())
@@ -157,7 +161,7 @@ def test_custom_batches_without_stats_are_refused(tmp_path):
 def test_frames_variant_moves_the_training_window():
     from unimate_jax.config_loading import load_config
 
-    config = load_config("configs/default.py:frames=180")
+    config = load_config(f"{CONFIGS / 'default.py'}:frames=180")
     assert config.model.num_frames == config.data.num_frames == 180
     assert config.data.zoo_frames >= 180
 
@@ -191,7 +195,7 @@ def _toy_batch(mc, b=2, t=4, j=5):
 
 
 class _FakeRun:
-    """What `_run_steps` needs of a Setup, with a step function that only counts and reports
+    """What `run_steps` needs of a Setup, with a step function that only counts and reports
     a non-finite loss at the 0-based call `bad` (no model, no compile)."""
 
     def __init__(self, mesh, bad=None):
@@ -228,7 +232,7 @@ class _FakeWriter:
 def _loop_config():
     from unimate_jax.config_loading import load_config
 
-    config = load_config("configs/tiny.py")
+    config = load_config(TINY)
     config.train.log_every = 1
     config.train.checkpoint_every = 3
     config.train.batch_size = 2
@@ -244,7 +248,7 @@ def test_nan_guard_names_the_1_based_step_of_metrics_and_checkpoints():
     run, ckpt, writer = _FakeRun(sharding.make_mesh(config.mesh), bad=7), _FakeCkpt(), _FakeWriter()
     batches = iter([_toy_batch(config.model)] * 12)
     with pytest.raises(loop.NonFiniteError, match=r"at step 8 \(.*last checkpoint \(step 6\) is intact"):
-        loop._run_steps(config, run, 0, batches, 0, 12, ckpt, writer)
+        loop.run_steps(config, run, 0, batches, 0, 12, ckpt, writer)
     assert writer.steps == list(range(1, 8)) and ckpt.saved == [3, 6]
 
 
@@ -259,7 +263,7 @@ def test_first_batch_is_validated_against_the_model_config():
     bad = good.replace(motion=good.motion.replace(text_tokens=np.zeros((2, 3, 7), np.float32)))
     run = _FakeRun(sharding.make_mesh(config.mesh))
     with pytest.raises(BatchError, match="motion.text_tokens"):
-        loop._run_steps(config, run, 0, iter([bad]), 0, 1, _FakeCkpt(), _FakeWriter())
+        loop.run_steps(config, run, 0, iter([bad]), 0, 1, _FakeCkpt(), _FakeWriter())
     assert run.calls == 0
 
 
@@ -276,21 +280,21 @@ def test_fingerprint_resumes_across_compute_only_settings_and_refuses_other_mode
     from unimate_jax.model.fingerprint import fingerprint
     from unimate_jax.train.checkpoint import Checkpointer, ForeignCheckpointError
 
-    base = load_config("configs/tiny.py")
+    base = load_config(TINY)
     ck = Checkpointer(tmp_path, async_save=False)
     try:
         ck.check_fingerprint(fingerprint(base.model, _abstract_params(base)))  # written here
         stored = json.loads((tmp_path / "checkpoints" / "fingerprint.json").read_text())
         assert {"shape_config_hash", "param_tree_hash", "param_count", "model_config"} <= set(stored)
         for variant in ("bf16", "fused", "bf16,fused,frames=30"):
-            other = load_config(f"configs/tiny.py:{variant}")
+            other = load_config(f"{TINY}:{variant}")
             ck.check_fingerprint(fingerprint(other.model, _abstract_params(other)))
-        wide = load_config("configs/tiny.py")
+        wide = load_config(TINY)
         wide.model.d_model, wide.model.ffn_dim = 64, 256
         with pytest.raises(ForeignCheckpointError, match="another model.*d_model 32 -> 64"):
             ck.check_fingerprint(fingerprint(wide.model, _abstract_params(wide)))
         # same parameter shapes, different meaning (rope_base): still another model
-        rope = load_config("configs/tiny.py")
+        rope = load_config(TINY)
         rope.model.rope_base = 500.0
         with pytest.raises(ForeignCheckpointError, match="model config hash.*rope_base"):
             ck.check_fingerprint(fingerprint(rope.model, _abstract_params(rope)))
@@ -298,31 +302,23 @@ def test_fingerprint_resumes_across_compute_only_settings_and_refuses_other_mode
         ck.close()
 
 
-def test_fingerprint_of_the_older_format_still_resumes(tmp_path):
-    """Workdirs written before `shape_config_hash` (runs/default among them) hold
-    {config_hash, param_tree_hash, param_count, model_config}: they resume, also with bf16,
-    and are still refused for another model."""
+def test_fingerprint_without_the_shape_config_hash_is_refused(tmp_path):
+    """A fingerprint.json this trainer did not write (no `shape_config_hash`) is refused with one
+    error, even when its parameter tree matches, and is left as it was."""
     from unimate_jax.config_loading import load_config
-    from unimate_jax.fileio import json_hash
     from unimate_jax.model.fingerprint import fingerprint
     from unimate_jax.train.checkpoint import Checkpointer, ForeignCheckpointError
 
-    config = load_config("configs/tiny.py")
+    config = load_config(TINY)
     new = fingerprint(config.model, _abstract_params(config))
-    old = {"config_hash": json_hash(new["model_config"]), "param_tree_hash": new["param_tree_hash"],
-           "param_count": new["param_count"], "model_config": new["model_config"]}
+    old = {k: new[k] for k in ("param_tree_hash", "param_count", "model_config")}
     folder = tmp_path / "checkpoints"
     folder.mkdir()
     (folder / "fingerprint.json").write_text(json.dumps(old, indent=1, sort_keys=True))
     ck = Checkpointer(tmp_path, async_save=False)
     try:
-        ck.check_fingerprint(new)
-        bf16 = load_config("configs/tiny.py:bf16")
-        ck.check_fingerprint(fingerprint(bf16.model, _abstract_params(bf16)))
-        rope = load_config("configs/tiny.py")
-        rope.model.rope_base = 500.0
-        with pytest.raises(ForeignCheckpointError, match="rope_base"):
-            ck.check_fingerprint(fingerprint(rope.model, _abstract_params(rope)))
+        with pytest.raises(ForeignCheckpointError, match="has no shape_config_hash"):
+            ck.check_fingerprint(new)
     finally:
         ck.close()
     assert json.loads((folder / "fingerprint.json").read_text()) == old  # left as it was

@@ -1,6 +1,6 @@
 """The zero-shot applications of the paper (Sec. 5.5): masks on the same sampler call.
 
-    from unimate_jax.animate import Animator
+    from unimate_jax.inference import Animator
     from unimate_jax import applications as apps
     animator = Animator.load()
     # keyframes / in-betweening: poses held at chosen frames (from a clip or the rest pose)
@@ -16,7 +16,7 @@
 How held poses are re-expressed in each clip's canonical frame: `applications.frames`.
 Joint groups for editing: `unimate_jax.joint_groups`. Command line: `unimate inbetween`,
 `unimate edit`, `unimate transfer`, and `unimate animate --keyframes-from/--at` and `--chain`
-(`unimate_jax.applications_cli`).
+(`unimate_jax.cli.applications`).
 """
 from unimate_jax.applications.editing import edit, edit_plan, selected_joints
 from unimate_jax.applications.expansion import (chain, chain_segments, default_overlap, join_frames,

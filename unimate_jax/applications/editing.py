@@ -41,7 +41,7 @@ def selected_joints(rig, joints) -> tuple[int, ...]:
 def edit_plan(animator, rig, motion, joints, prompts, *, start: int = 0, frames: int | None = None,
               seed: int = 0, samples: int = 1, clip=None) -> Plan:
     """The requests of `edit` (see there) and the poses their clips hold."""
-    from unimate_jax.animate import Request
+    from unimate_jax.inference.request import Request
 
     rig = _rig(animator, rig)
     prompts = _prompts(prompts)

@@ -80,7 +80,7 @@ def chain_segments(animator, asset, prompts, *, frames: int | None = None, overl
                    cfg=None) -> list[list[Animation]]:
     """The segments of `chain` (arguments there): per sample, one `frames`-long `Animation` per
     prompt, segment i's first `overlap` frames equal to segment i-1's last ones."""
-    from unimate_jax.animate import Request
+    from unimate_jax.inference.request import Request
 
     rig = _rig(animator, asset)
     prompts = [prompts] if isinstance(prompts, str) else list(prompts)

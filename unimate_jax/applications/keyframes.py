@@ -48,7 +48,7 @@ def parse_frames(text: str) -> tuple[int, ...]:
 
 
 def _rig(animator, asset):
-    from unimate_jax.animate import Rig
+    from unimate_jax.inference.request import Rig
 
     return asset if isinstance(asset, Rig) else animator.prepare(asset)
 
@@ -72,7 +72,7 @@ def _frames_list(at, what: str) -> list[int]:
 def keyframe_plan(animator, rig, prompts, source, at, *, to: Sequence[int] | None = None,
                   frames: int | None = None, seed: int = 0, samples: int = 1, clip=None) -> Plan:
     """The requests of `keyframes` (see there) and the poses their clips hold."""
-    from unimate_jax.animate import Request
+    from unimate_jax.inference.request import Request
 
     rig = _rig(animator, rig)
     prompts = _prompts(prompts)

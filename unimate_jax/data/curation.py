@@ -42,7 +42,6 @@ on the same inputs gives byte-identical files. Thresholds live in an ml_collecti
 """
 from __future__ import annotations
 
-import argparse
 import collections
 import dataclasses
 import os
@@ -591,28 +590,3 @@ def _drop(report: Report, row: dict, stage: str, reason: str) -> None:
 def _relative_reason(reason: str, src: _Source) -> str:
     """Strips the absolute source root from error messages (reports stay machine-independent)."""
     return reason.replace(str(src.root.parent) + os.sep, "")
-
-
-# ============================================================================ CLI
-def main(argv: list[str] | None = None) -> int:
-    """`unimate preprocess SRC... --out DIR [--captions FILE] [--config FILE[:variant]] [--set k=v]`."""
-    parser = argparse.ArgumentParser(prog="unimate preprocess",
-                                     description="curate BVH/glTF sources into training shards (paper Alg. 1)")
-    parser.add_argument("sources", nargs="+", help="source folders (walked recursively) or files")
-    parser.add_argument("--out", required=True, help="output dataset folder")
-    parser.add_argument("--captions", action="append", default=[],
-                        help="caption file (.json or .csv); may be repeated")
-    parser.add_argument("--config", default=None, help="curation config, path.py[:variant] (default: built-in)")
-    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                        help="override a config value, e.g. --set static_threshold=0.02")
-    parser.add_argument("--quiet", action="store_true", help="no progress bar and no table")
-    args = parser.parse_args(argv)
-    from unimate_jax import config_loading
-
-    cfg = config_loading.load_config(args.config) if args.config else default_config()
-    config_loading.apply_overrides(cfg, args.set)
-    report = preprocess(args.sources, args.out, cfg, caption_files=args.captions, progress=not args.quiet)
-    if not args.quiet:
-        print(report.table())
-    print(f"wrote {report.summary['clips_out']} clips to {args.out} (report: {Path(args.out) / REPORT})")
-    return 0

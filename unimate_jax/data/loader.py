@@ -36,10 +36,7 @@ loader uses `HashingTextEncoder`, a deterministic bag-of-words encoder for CPU-s
 """
 from __future__ import annotations
 
-import hashlib
-import re
 import threading
-from typing import Sequence
 
 import ml_collections
 import numpy as np
@@ -50,6 +47,7 @@ from unimate_jax.data.buckets import DEFAULT_JOINT_BUCKETS, joint_bucket
 from unimate_jax.data.sampler import BalancedSampler
 from unimate_jax.errors import UnimateError
 from unimate_jax.skeleton import descriptors
+from unimate_jax.text.hashing import HashingTextEncoder, fit_text
 
 
 class LoaderError(UnimateError, ValueError):
@@ -82,54 +80,6 @@ def default_config(*, global_batch_size: int = 8, joint_buckets=DEFAULT_JOINT_BU
 
 
 # --------------------------------------------------------------------------- text
-_WORD = re.compile(r"[a-z0-9]+")
-
-
-class HashingTextEncoder:
-    """Deterministic bag-of-words text encoder (no model, no training): a cheap CPU stand-in.
-
-    Each lowercase word maps to a fixed pseudo-random unit vector (seeded by blake2b of the word),
-    token states are those vectors, the pooled embedding is their normalised mean. Similar
-    captions share words and so get similar embeddings; that is enough for CPU-scale experiments
-    and tests, not a substitute for FLAN-T5 / MiniLM in real training.
-    """
-
-    def __init__(self, dim: int = 32, max_tokens: int = 64):
-        self.dim = int(dim)
-        self.max_tokens = int(max_tokens)
-        self.id = f"hashing-bow-{self.dim}"
-        self._memo: dict[str, np.ndarray] = {}
-
-    def _word(self, word: str) -> np.ndarray:
-        v = self._memo.get(word)
-        if v is None:
-            seed = int.from_bytes(hashlib.blake2b(word.encode(), digest_size=8).digest(), "little")
-            v = np.random.default_rng(seed).standard_normal(self.dim).astype(np.float32)
-            v /= np.linalg.norm(v)
-            self._memo[word] = v
-        return v
-
-    def _tokens(self, text: str) -> list[str]:
-        if not isinstance(text, str) or not text.strip():
-            raise LoaderError(f"empty or non-string text {text!r}: expected a caption or joint name")
-        return (_WORD.findall(text.lower()) or [text.strip().lower()])[: self.max_tokens]
-
-    def encode(self, texts: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
-        words = [self._tokens(t) for t in texts]
-        length = max((len(w) for w in words), default=1)
-        tokens = np.zeros((len(words), length, self.dim), np.float32)
-        mask = np.zeros((len(words), length), bool)
-        for i, ws in enumerate(words):
-            tokens[i, : len(ws)] = [self._word(w) for w in ws]
-            mask[i, : len(ws)] = True
-        return tokens, mask
-
-    def embed(self, texts: Sequence[str]) -> np.ndarray:
-        tokens, mask = self.encode(texts)
-        mean = tokens.sum(1) / np.maximum(mask.sum(1, keepdims=True), 1)
-        return mean / np.maximum(np.linalg.norm(mean, axis=-1, keepdims=True), 1e-12)
-
-
 def _text_interface(text, dim: int = 32):
     if text is None:
         return HashingTextEncoder(dim)
@@ -321,17 +271,6 @@ class Loader:
             raise LoaderError(f"loader state has seed {state['seed']}, this loader {self.seed}")
         self._step = int(state["step"])
         self._iter = None
-
-
-def fit_text(tokens: np.ndarray, mask: np.ndarray, length: int):
-    """Crop / zero-pad token states (N, L', D) and mask (N, L') to L = length."""
-    n, have, d = tokens.shape
-    out = np.zeros((n, length, d), np.float32)
-    out_mask = np.zeros((n, length), bool)
-    k = min(have, length)
-    out[:, :k] = tokens[:, :k] * mask[:, :k, None]
-    out_mask[:, :k] = mask[:, :k]
-    return out, out_mask
 
 
 def make_loader(dataset, config, *, seed: int, process_index: int = 0, process_count: int = 1,

@@ -49,11 +49,6 @@ def fingerprint(model_config, abstract_params) -> dict:
     }
 
 
-def stored_shape_hash(found: dict) -> str | None:
-    """The shape-config hash of a stored fingerprint (None when it has none)."""
-    return found.get("shape_config_hash") or None
-
-
 def differing_keys(found: dict, expected: dict) -> str:
     old, new = found.get("model_config"), expected.get("model_config")
     if not isinstance(old, dict) or not isinstance(new, dict):

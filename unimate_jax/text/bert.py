@@ -17,7 +17,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from unimate_jax.text import Checkpoint, TextEncoderError
+from unimate_jax.text.checkpoint import Checkpoint
+from unimate_jax.text.errors import TextEncoderError
 
 _HIGHEST = jax.lax.Precision.HIGHEST
 

@@ -18,7 +18,7 @@ from typing import Sequence
 import numpy as np
 
 from unimate_jax.fileio import atomic_save_npy
-from unimate_jax.text import TextEncoderError
+from unimate_jax.text.errors import TextEncoderError
 
 
 @dataclasses.dataclass
@@ -98,6 +98,10 @@ class EmbeddingCache:
                 atomic_save_npy(self.directory / f"{key}{suffix}", value)
                 found[key] = self._memory[key] = value
         return [found[k] for k in keys]
+
+    def token_count(self, text: str) -> int:
+        """Tokens of one text as its encoder counts them (not cached: no model call)."""
+        return self.encoder.token_count(text)
 
     def embed(self, texts: Sequence[str]) -> np.ndarray:
         """Pooled embeddings (N, D) float32 of `texts` (duplicates computed once)."""

@@ -23,7 +23,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from unimate_jax.fileio import json_hash
-from unimate_jax.text import Checkpoint, TextEncoderError, bert, t5
+from unimate_jax.text import bert, t5
+from unimate_jax.text.checkpoint import Checkpoint
+from unimate_jax.text.errors import TextEncoderError
 
 MINILM = "minilm"
 # Short names for hub checkpoints (the paper's encoder first).
@@ -245,6 +247,10 @@ class TextEncoder:
         out = self.tokenizer(texts, add_special_tokens=True, truncation=True,
                              max_length=self.max_length)["input_ids"]
         return [list(ids) for ids in out]
+
+    def token_count(self, text: str) -> int:
+        """Tokens of one text (special tokens included), what a prompt's length is checked by."""
+        return len(self.token_ids([text])[0])
 
     def _padded_length(self, longest: int) -> int:
         # Tokenization truncates to max_length, so `longest` never exceeds it.

@@ -19,7 +19,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from unimate_jax.text import Checkpoint, TextEncoderError
+from unimate_jax.text.checkpoint import Checkpoint
+from unimate_jax.text.errors import TextEncoderError
 from unimate_jax.text.bert import _flatten, _unflatten, activation, masked_softmax_attention, param_shapes
 
 _HIGHEST = jax.lax.Precision.HIGHEST

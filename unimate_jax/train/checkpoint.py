@@ -19,7 +19,7 @@ import orbax.checkpoint as ocp
 
 from unimate_jax.errors import UnimateError
 from unimate_jax.fileio import atomic_write_json
-from unimate_jax.model.fingerprint import differing_keys, stored_shape_hash
+from unimate_jax.model.fingerprint import differing_keys
 
 FINGERPRINT = "fingerprint.json"
 
@@ -59,8 +59,12 @@ class Checkpointer:
                     f"{self.directory} holds checkpoints of another model (parameter tree hash "
                     f"{found.get('param_tree_hash')} != {expected['param_tree_hash']}"
                     f"{differing_keys(found, expected)}); use a new --workdir")
-            stored = stored_shape_hash(found)
-            if stored is not None and stored != expected["shape_config_hash"]:
+            stored = found.get("shape_config_hash")
+            if stored is None:
+                raise ForeignCheckpointError(
+                    f"{self.directory}/{FINGERPRINT} has no shape_config_hash; not written by "
+                    "this trainer, use a new --workdir")
+            if stored != expected["shape_config_hash"]:
                 raise ForeignCheckpointError(
                     f"{self.directory} holds checkpoints of another model (model config hash "
                     f"{stored} != {expected['shape_config_hash']}"

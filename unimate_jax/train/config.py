@@ -14,9 +14,6 @@ from unimate_jax.config_loading import int_arg, set_int
 from unimate_jax.data import loader  # numpy only: configs import this module, never JAX
 from unimate_jax.errors import ConfigError
 
-# A bad train/data/mesh variant token or value; the old name of the one ConfigError.
-TrainConfigError = ConfigError
-
 
 # Logical axis -> mesh axes. Order matters: Linen gives a mesh axis to the first logical axis
 # that asks for it, so "batch" comes first and activations' "embed" stays unsharded when

@@ -1,4 +1,4 @@
-"""The training loop: `train_and_evaluate(config, workdir)` and `unimate train` (`main(argv)`).
+"""The training loop: `train_and_evaluate(config, workdir)` (`unimate train` is `cli.train`).
 
 Order of work, so that every user error surfaces before anything expensive happens:
 config checks (keys, mesh, batch divisibility) -> distributed init -> data -> abstract state and
@@ -9,14 +9,27 @@ any point and restarted reproduces the uninterrupted run.
 """
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import pathlib
 import sys
 import time
 from typing import Any, Iterator
 
+import flax.linen as nn
+import jax
+
+from unimate_jax.data.batch import validate
 from unimate_jax.errors import UnimateError
+from unimate_jax.fileio import atomic_write_text
+from unimate_jax.model.config import validate_model_config
+from unimate_jax.model.fingerprint import fingerprint
+from unimate_jax.train import sharding as shd
+from unimate_jax.train import task
+from unimate_jax.train.checkpoint import Checkpointer
+from unimate_jax.train.metrics import MetricsWriter
+from unimate_jax.train.optimizer import make_optimizer, make_schedule
+from unimate_jax.train.state import init_state
+from unimate_jax.train.step import jit_train_step, make_train_step
 
 
 class TrainingError(UnimateError):
@@ -50,7 +63,6 @@ def _check_config(config) -> None:
         raise TrainingError("train.log_every and train.checkpoint_every must be >= 1")
     # Variants validate the model section, but --set / code can still make it impossible
     # (num_heads that do not divide d_model, attention_impl="foo"): one line, not a Flax crash.
-    from unimate_jax.model.config import validate_model_config
     validate_model_config(config.model)
 
 
@@ -69,17 +81,11 @@ class Setup:
     local_batch: int
 
     def init_state(self, rng):
-        from unimate_jax.train.state import init_state
-        import jax
-
         return jax.jit(lambda k: init_state(self.init_params, self.tx, k),
                        out_shardings=self.state_shardings)(rng)
 
     def step_fn(self, batch, ema_max_decay: float = 0.9999):
         """The jitted step for batches shaped like `batch` (only its tree structure matters)."""
-        from unimate_jax.train import sharding as shd
-        from unimate_jax.train.step import jit_train_step, make_train_step
-
         return jit_train_step(make_train_step(self.loss_fn, self.tx, self.schedule,
                                               ema_max_decay=ema_max_decay),
                               self.state_shardings, shd.batch_shardings(batch, self.mesh),
@@ -91,14 +97,6 @@ def setup(config, mesh=None, *, stats=None, process_count: int | None = None) ->
 
     Raises ShardingError for an indivisible batch or param before anything is compiled.
     """
-    import flax.linen as nn
-    import jax
-
-    from unimate_jax.train import sharding as shd
-    from unimate_jax.train import task
-    from unimate_jax.train.optimizer import make_optimizer, make_schedule
-    from unimate_jax.train.state import init_state
-
     mesh = shd.make_mesh(config.mesh) if mesh is None else mesh
     rules = shd.logical_rules(config.mesh)
     # Rules active while tracing turn the model's nn.with_logical_constraint calls into sharding
@@ -142,21 +140,8 @@ def train_and_evaluate(config, workdir, *, batches: Iterator | None = None, stat
                             "normalised 6-D channels; or set flow.lambda_geo=0")
     if stream == "stdout":
         stream = sys.stdout
-    import jax
-
-    from unimate_jax.train import sharding as shd
-
     # Multi-process init must precede any device query (also jax.devices() in make_mesh).
     shd.maybe_initialize_distributed(config.mesh)
-
-    from unimate_jax.train import task
-
-    if config.train.get("compilation_cache", True):
-        task.enable_compilation_cache(config)
-    from unimate_jax.model.fingerprint import fingerprint
-    from unimate_jax.train.checkpoint import Checkpointer
-    from unimate_jax.train.metrics import MetricsWriter
-
     workdir = pathlib.Path(workdir)
     pid, nproc = jax.process_index(), jax.process_count()
     mesh = shd.make_mesh(config.mesh)
@@ -197,7 +182,7 @@ def train_and_evaluate(config, workdir, *, batches: Iterator | None = None, stat
             writer = MetricsWriter(workdir, enabled=pid == 0, stream=stream, truncate_after=start)
             if pid == 0 and stream is not None and start:
                 print(f"resuming from step {start} ({ckpt.directory})", file=stream, flush=True)
-            state, last_metrics = _run_steps(config, run, state, batches, start, steps, ckpt, writer)
+            state, last_metrics = run_steps(config, run, state, batches, start, steps, ckpt, writer)
         return TrainResult(state, steps, start, last_metrics, str(workdir))
     finally:
         if writer is not None:
@@ -207,21 +192,19 @@ def train_and_evaluate(config, workdir, *, batches: Iterator | None = None, stat
 
 def _save_run_files(workdir: pathlib.Path, config, stats) -> None:
     """`config.json` + `stats.json` beside the checkpoints, so a workdir is a complete model
-    (`unimate export`, `Animator.load(workdir)`) without the config file or the dataset."""
-    from unimate_jax.fileio import atomic_write_text
-
+    (`unimate export`, `train.export.from_workdir`) without the config file or the dataset."""
     workdir.mkdir(parents=True, exist_ok=True)
     atomic_write_text(workdir / "config.json", config.to_json_best_effort(indent=1, sort_keys=True) + "\n")
     stats.save(workdir / "stats.json")
 
 
-def _run_steps(config, run: Setup, state, batches, start: int, steps: int, ckpt, writer):
-    """The hot loop: dispatch steps asynchronously, sync only at log/checkpoint steps."""
-    import jax
+def run_steps(config, run: Setup, state, batches, start: int, steps: int, ckpt, writer):
+    """The hot loop: dispatch steps asynchronously, sync only at log/checkpoint steps.
 
-    from unimate_jax.train import sharding as shd
-    from unimate_jax.train import task
-
+    Steps `start` .. `steps - 1` on `batches` (host batches); `run` gives the mesh and
+    `run.step_fn(batch, ema_max_decay)` (a `Setup`, or anything with those two), `ckpt` saves
+    (`Checkpointer`), `writer` logs (`MetricsWriter`). Returns (state, the last logged metrics).
+    """
     tc = config.train
     fn = None
     pending: list[tuple[int, dict]] = []
@@ -234,7 +217,6 @@ def _run_steps(config, run: Setup, state, batches, start: int, steps: int, ckpt,
             # Host-side shape/dtype checks of the first batch (cheap, numpy only): a data
             # pipeline that disagrees with the model config fails with the field's name here,
             # not with an XLA shape error from inside the compiled step.
-            from unimate_jax.data.batch import validate
             validate(local, config)
         batch = shd.global_batch_from_local(local, run.mesh)
         if fn is None:  # one jitted function; its cache holds one executable per joint bucket
@@ -271,61 +253,3 @@ def _run_steps(config, run: Setup, state, batches, start: int, steps: int, ckpt,
         if save:
             ckpt.save(done, state, {"step": done}, force=True)
     return state, last_metrics
-
-
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="unimate train", description=(
-        "Train TADiT from a python config; resumes automatically from WORKDIR/checkpoints."))
-    p.add_argument("--config", required=True, help="configs/X.py[:variant,tokens]")
-    p.add_argument("--workdir", required=True, help="checkpoints + metrics.jsonl go here")
-    p.add_argument("--steps", type=int, help="override train.steps")
-    p.add_argument("--data", help="preprocessed shard directory (overrides data.dir)")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override any config key, e.g. --set train.batch_size=16 (repeatable)")
-    # Multi-process plumbing (launch/local_multiprocess.py sets these; SLURM needs none).
-    # Kebab-case like every other flag; the snake_case spelling of earlier versions still works.
-    p.add_argument("--coordinator-address", "--coordinator_address", dest="coordinator_address",
-                   help="host:port of process 0")
-    p.add_argument("--num-processes", "--num_processes", dest="num_processes", type=int,
-                   help="number of processes of the job")
-    p.add_argument("--process-id", "--process_id", dest="process_id", type=int,
-                   help="this process's index, 0 .. num-processes - 1")
-    return p
-
-
-def config_from_args(args):
-    """The config of `unimate train` flags: file + variants, --set overrides, then flags.
-
-    The model section is validated after every override, so an impossible `--set` is a
-    ConfigError (one line) before anything is built.
-    """
-    from unimate_jax.config_loading import apply_overrides, load_config
-    from unimate_jax.model.config import validate_model_config
-
-    config = load_config(args.config)
-    apply_overrides(config, args.set)
-    if args.steps is not None:
-        apply_overrides(config, [f"train.steps={args.steps}"])
-    if args.data is not None:
-        config.data.dir = args.data
-    if args.coordinator_address or args.num_processes or args.process_id is not None:
-        config.mesh.distributed = True
-        config.mesh.coordinator_address = args.coordinator_address or ""
-        config.mesh.num_processes = int(args.num_processes or 0)
-        config.mesh.process_id = -1 if args.process_id is None else int(args.process_id)
-    validate_model_config(config.model)
-    return config
-
-
-def main(argv=None) -> int:
-    """`unimate train ...`; errors from bad input propagate as UnimateError (the CLI prints one line)."""
-    args = build_parser().parse_args(argv)
-    config = config_from_args(args)
-    train_and_evaluate(config, args.workdir)
-    return 0
-
-
-if __name__ == "__main__":
-    from unimate_jax.cli import main as cli_main
-
-    sys.exit(cli_main(["train", *sys.argv[1:]]))

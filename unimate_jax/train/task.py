@@ -9,14 +9,20 @@ cached (see `zoo_dataset_dir`).
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import hashlib
-import os
 import pathlib
 import sys
 from typing import Any, Iterator
 
+from unimate_jax import flow
+from unimate_jax.caches import cache_root
+from unimate_jax.data import curation, loader, zoo
+from unimate_jax.data.shards import ShardedDataset
 from unimate_jax.errors import UnimateError
 from unimate_jax.fileio import json_hash
+from unimate_jax.model.tadit import TADiT, example_inputs
+from unimate_jax.text.source import text_interface
 
 ASSETS = pathlib.Path(__file__).resolve().parents[1] / "assets"
 
@@ -25,35 +31,12 @@ class DataSetupError(UnimateError):
     """The training data cannot be prepared (missing shards, text widths that do not match)."""
 
 
-def cache_root(config) -> pathlib.Path:
-    """`data.cache_dir`, else `$UNIMATE_CACHE`, else `~/.cache/unimate`."""
-    root = config.data.get("cache_dir") or os.environ.get("UNIMATE_CACHE") or "~/.cache/unimate"
-    return pathlib.Path(root).expanduser()
-
-
-def enable_compilation_cache(config, min_compile_time_s: float | None = None) -> str:
-    """JAX's persistent compilation cache in `<cache>/xla`, so a resumed run or a second
-    `unimate animate` skips compiling; `$JAX_COMPILATION_CACHE_DIR` wins. Returns the folder."""
-    import jax
-
-    if os.environ.get("JAX_COMPILATION_CACHE_DIR"):
-        return os.environ["JAX_COMPILATION_CACHE_DIR"]
-    path = str(cache_root(config) / "xla")
-    jax.config.update("jax_compilation_cache_dir", path)
-    if min_compile_time_s is not None:
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", float(min_compile_time_s))
-    return path
-
-
 def model_and_loss(config):
     """(model, init_params(key) -> boxed params, loss_fn(params, batch, rng) -> (loss, terms)).
 
     `terms` are named `loss_mse`, `loss_geo`, `loss_smooth` in the metrics. `stats` (dataset
     feature statistics for the geodesic term) are bound later by `bind_stats`.
     """
-    from unimate_jax import flow
-    from unimate_jax.model.tadit import TADiT, example_inputs
-
     model = TADiT(config.model)
     example = example_inputs(config.model, batch=1, frames=2)
 
@@ -108,8 +91,6 @@ def _zoo_key(config) -> str:
 @contextlib.contextmanager
 def _file_lock(path: pathlib.Path):
     """Exclusive lock so that concurrent runs (several processes, parallel tests) build once."""
-    import fcntl
-
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "w") as f:
         fcntl.flock(f, fcntl.LOCK_EX)
@@ -125,8 +106,6 @@ def zoo_dataset_dir(config) -> pathlib.Path:
     Layout: `<cache>/zoo-<hash>/bvh/` (make_zoo output) and `<cache>/zoo-<hash>/shards/`
     (curation output; complete when its manifest.json exists).
     """
-    from unimate_jax.data import curation, zoo
-
     d = config.data
     root = cache_root(config) / f"zoo-{_zoo_key(config)}"
     shards = root / "shards"
@@ -149,32 +128,8 @@ def zoo_dataset_dir(config) -> pathlib.Path:
     return shards
 
 
-def text_interface(config):
-    """The loader's text source: `data.text_encoder` via a disk EmbeddingCache, or "hashing"."""
-    name = config.data.text_encoder
-    mc = config.model
-    if name == "hashing":
-        from unimate_jax.data.loader import HashingTextEncoder
-
-        if mc.text_dim != mc.name_dim:
-            raise DataSetupError(f"data.text_encoder='hashing' needs model.text_dim == model.name_dim, "
-                                 f"got {mc.text_dim} and {mc.name_dim}")
-        return HashingTextEncoder(dim=int(mc.text_dim))
-    from unimate_jax.text import EmbeddingCache, TextEncoder
-
-    encoder = TextEncoder.from_pretrained(name)
-    if encoder.dim != mc.text_dim or encoder.dim != mc.name_dim:
-        raise DataSetupError(
-            f"text encoder {name!r} has width {encoder.dim} but model.text_dim={mc.text_dim}, "
-            f"model.name_dim={mc.name_dim}; use the matching variant (e.g. 'minilm') or "
-            f"data.text_encoder='hashing'")
-    return EmbeddingCache(cache_root(config) / "text" / encoder.id.replace("/", "_"), encoder)
-
-
 def loader_config(config):
     """The loader's ConfigDict: `config.data`'s loader keys + batch/joint/descriptor sizes."""
-    from unimate_jax.data import loader
-
     mc = config.model
     lc = loader.default_config(global_batch_size=int(config.train.batch_size), joint_buckets=mc.joint_buckets,
                                m=mc.m, max_hops=mc.max_hops, max_depth=mc.max_depth)
@@ -188,8 +143,6 @@ def loader_config(config):
 
 def open_dataset(config):
     """`ShardedDataset` of `data.dir`, or of the cached zoo when `data.dir` is empty."""
-    from unimate_jax.data.shards import ShardedDataset
-
     path = pathlib.Path(config.data.dir).expanduser() if config.data.dir else zoo_dataset_dir(config)
     if not path.exists():
         raise DataSetupError(f"data.dir {str(path)!r} does not exist; run `unimate preprocess` first")
@@ -199,9 +152,7 @@ def open_dataset(config):
 def make_batches(config, dataset, *, start_step: int, process_index: int = 0,
                  process_count: int = 1, text=None) -> Iterator[Any]:
     """This process's host batches from `start_step` on (the batch at step k is fixed by seed, k)."""
-    from unimate_jax.data.loader import make_loader
-
-    return iter(make_loader(dataset, loader_config(config), seed=int(config.train.seed),
+    return iter(loader.make_loader(dataset, loader_config(config), seed=int(config.train.seed),
                             process_index=process_index, process_count=process_count,
                             text_cache=text if text is not None else text_interface(config),
                             start_step=start_step))

@@ -15,7 +15,7 @@ Modules, one concept each:
   motions   the motion scripts and `FAMILY_MOTIONS`
   captions  caption templates and subject words
   clips     `MOTIONS`, `make_clip` (a captioned clip)
-  writer    `make_zoo` (BVH + captions.json) and the `unimate zoo` command
+  writer    `make_zoo` (BVH + captions.json; `unimate zoo` is `cli.zoo`)
 """
 from unimate_jax.data.zoo.captions import SUBJECTS, TEMPLATES
 from unimate_jax.data.zoo.clips import MOTIONS, MotionSpec, ZooClip, make_clip
@@ -25,11 +25,11 @@ from unimate_jax.data.zoo.naming import (ARM_FRONT_LEG_STYLES, ARM_NAMED_FRONT_L
                                          split_side, style_name)
 from unimate_jax.data.zoo.pose import FPS
 from unimate_jax.data.zoo.rigs import CENTRE, LEFT, RIGHT, Limb, Rig, ZooError
-from unimate_jax.data.zoo.writer import ZooSummary, main, make_zoo
+from unimate_jax.data.zoo.writer import ZooSummary, make_zoo
 
 __all__ = [
     "ARM_FRONT_LEG_STYLES", "ARM_NAMED_FRONT_LEGS", "CENTRE", "FAMILIES", "FAMILY_BUILDERS", "FAMILY_MOTIONS",
     "FPS", "LEFT", "MOTIONS", "NAME_STYLES", "RIGHT", "SUBJECTS", "TEMPLATES", "Limb", "MotionSpec", "Rig",
-    "ZooClip", "ZooError", "ZooSummary", "main", "make_clip", "make_rig", "make_zoo", "restyle", "split_side",
+    "ZooClip", "ZooError", "ZooSummary", "make_clip", "make_rig", "make_zoo", "restyle", "split_side",
     "style_name",
 ]

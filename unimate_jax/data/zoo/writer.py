@@ -10,7 +10,6 @@ byte-identical files whatever subset of families is requested.
 """
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import zlib
 from pathlib import Path
@@ -109,25 +108,3 @@ def make_zoo(out_dir, families: Sequence[str] | None = None, clips_per_family: i
         bar.close()
     atomic_write_json(out / "captions.json", captions)
     return ZooSummary(str(out), tuple(rows), families)
-
-
-def main(argv: list[str] | None = None) -> int:
-    """`unimate zoo --out DIR [--families ...] [--clips-per-family N] [--skeletons-per-family N]
-    [--frames T] [--seed S] [--name-styles ...]`; an --out that is a file, or lies under one, is
-    an OSError the CLI prints as one line."""
-    parser = argparse.ArgumentParser(prog="unimate zoo", description=__doc__.splitlines()[0])
-    parser.add_argument("--out", required=True, help="output folder")
-    parser.add_argument("--families", nargs="+", choices=FAMILIES, default=None,
-                        help="families to generate (default: all)")
-    parser.add_argument("--clips-per-family", type=int, default=8)
-    parser.add_argument("--skeletons-per-family", type=int, default=2)
-    parser.add_argument("--frames", type=int, default=90, help="frames per clip at 30 fps")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--name-styles", nargs="+", choices=NAME_STYLES, default=None,
-                        help="joint-naming styles drawn per skeleton (default: the builder's names)")
-    args = parser.parse_args(argv)
-    summary = make_zoo(args.out, args.families, args.clips_per_family, args.frames, args.seed,
-                       args.skeletons_per_family, progress=True, name_styles=args.name_styles)
-    print(f"wrote {summary.num_clips} clips ({summary.num_frames} frames) of "
-          f"{len(summary.families)} families to {summary.out_dir}")
-    return 0

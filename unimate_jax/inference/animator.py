@@ -9,6 +9,8 @@
 Determinism: clip k of a request starts from noise drawn by numpy from (seed, k) on the clip's
 real joints only, so a clip does not depend on what else shares its batch or on its padding.
 
+Decoding (`decode.decode_clip`, `Animator.decode`) is its own module.
+
 Known values (`Request.known` / `known_mask` / `frame`): entries held on the sampler's linear
 path and reproduced exactly by the decoder; the applications (keyframes, in-betweening,
 editing, expansion) in `unimate_jax.applications` build them. A chunk without any runs the
@@ -22,86 +24,37 @@ around it), so held values stay bit-exact. `Animator.last_foot_lock` keeps one
 `post.FootLockReport` per clip of the last call (contact joints, segments, Skate / Slide before
 and after, time).
 
-    from unimate_jax.animate import Animator
+    from unimate_jax.inference import Animator
     animator = Animator.load()                                # the bundled default model
     clips = animator.animate("rig.glb", ["a dog walks forward"], samples=2)
 """
 from __future__ import annotations
 
-import dataclasses
+import copy
 import os
 import time
 from typing import Sequence
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 
-from unimate_jax.errors import UnimateError
+from unimate_jax import io, motion, names
+from unimate_jax.animation import Animation
+from unimate_jax.data.batch import build_skeleton_batch, joint_bucket
+from unimate_jax.inference import model_file
+from unimate_jax.inference.decode import decode_clip
+from unimate_jax.inference.request import AnimateError, Request, Rig
+from unimate_jax.model.tadit import TADiT
+from unimate_jax.sampling import make_sampler
+from unimate_jax.skeleton import Skeleton, descriptors
+from unimate_jax.text.hashing import fit_text
+from unimate_jax.text.source import text_interface
 
 # Compute dtypes of the sampler (`model.dtype`): bfloat16 runs the matmuls with bf16 operands and
 # float32 accumulation (several times faster on CPUs with AMX and on GPUs; outputs differ at the
 # bf16 rounding level, docs/performance.md).
 PRECISIONS = ("float32", "bfloat16")
-
-
-class AnimateError(UnimateError, ValueError):
-    """A request the model cannot serve: bad prompt, too many joints, impossible frame count."""
-
-
-@dataclasses.dataclass(frozen=True, eq=False)
-class Rig:
-    """A rig prepared for sampling (everything host-side that does not depend on the prompt).
-
-    Attributes:
-      skeleton: the asset's own skeleton (source frame, units, raw names, BFS order).
-      standard_names: (J,) standardised joint names.
-      facing: the `names.FacingPair` used for canonicalisation.
-      canonical: `motion.Canonical` of the rest pose (its transform maps outputs back).
-      descriptors: `skeleton.Descriptors` of the canonical skeleton.
-      name_embeddings: (J, Dn) float32 text embeddings of the standardised names.
-      bucket: padded joint count.
-      asset: the `io.RiggedAsset` it came from (None for a bare skeleton).
-    """
-
-    skeleton: object
-    standard_names: tuple
-    facing: object
-    canonical: object
-    descriptors: object
-    name_embeddings: np.ndarray
-    bucket: int
-    asset: object = None
-
-    @property
-    def num_joints(self) -> int:
-        return self.skeleton.num_joints
-
-    @property
-    def canonical_skeleton(self):
-        return self.canonical.animation.skeleton
-
-
-@dataclasses.dataclass(frozen=True)
-class Request:
-    """One clip to generate: a rig, a prompt, a seed, the sample index and the frame count.
-
-    Known values (keyframes, in-betweening, editing, expansion; `unimate_jax.applications`):
-      known: optional (frames, J, 12) features in the model's normalised feature space
-        (`stats.normalize` of `motion.encode` in the clip's canonical frame).
-      known_mask: (frames, J) bool, where `known` is held: the sampler keeps those entries on
-        the linear path and the decoded clip reproduces them exactly (the float64 `known` is
-        decoded there, and the root is pinned at frames whose root is held).
-      frame: the clip's canonical frame as a `motion.CanonicalTransform` of the asset's frame
-        (None: the rig's rest frame, `rig.canonical.transform`); decoding maps back with it.
-    """
-
-    rig: Rig
-    prompt: str
-    seed: int = 0
-    sample: int = 0
-    frames: int = 60
-    known: np.ndarray | None = dataclasses.field(default=None, compare=False)
-    known_mask: np.ndarray | None = dataclasses.field(default=None, compare=False)
-    frame: object = dataclasses.field(default=None, compare=False)
 
 
 def clip_noise(seed: int, sample: int, frames: int, joints: int, bucket: int) -> np.ndarray:
@@ -140,18 +93,6 @@ def _known_arrays(requests, frames: int, bucket: int) -> tuple[np.ndarray, np.nd
     return values, mask
 
 
-def _pin_root(root: np.ndarray, target: np.ndarray, held: np.ndarray) -> np.ndarray:
-    """Root path through `target` at the held frames: the decoded path (any root trajectory
-    mode) plus a piecewise-linear correction between held frames (constant beyond them)."""
-    idx = np.flatnonzero(held)
-    frames = np.arange(len(root))
-    err = target[idx] - root[idx]
-    fix = np.stack([np.interp(frames, idx, err[:, d]) for d in range(3)], axis=1)
-    out = root + fix
-    out[held] = target[held]
-    return out
-
-
 class Animator:
     """A loaded model + its jitted sampler; `animate` turns rigs and prompts into clips.
 
@@ -169,20 +110,8 @@ class Animator:
         foot_lock when on; decode excludes it).
     """
 
-    def __init__(self, model_file, *, compilation_cache: bool = True, root_trajectory=None,
-                 ground_clamp: bool = True, foot_lock: bool = False, precision: str | None = None):
-        import copy
-
-        import jax
-
-        from unimate_jax import motion
-        from unimate_jax.model.tadit import TADiT
-        from unimate_jax.sampling import make_sampler
-
-        if compilation_cache:  # the sampler compiles in ~1 s: cache it (the default floor is 1 s)
-            from unimate_jax.train.task import enable_compilation_cache
-
-            enable_compilation_cache(model_file.config, min_compile_time_s=0.2)
+    def __init__(self, model_file, *, root_trajectory=None, ground_clamp: bool = True,
+                 foot_lock: bool = False, precision: str | None = None):
         self.model_file = model_file
         self.config = model_file.config
         if precision is not None:  # the compute dtype only; params stay float32
@@ -208,10 +137,8 @@ class Animator:
 
     @classmethod
     def load(cls, checkpoint=None, **kw) -> "Animator":
-        """None: the bundled default model; a directory: an Orbax training workdir (its EMA
-        params, config.json and stats.json); a file: a model file written by `unimate export`."""
-        from unimate_jax import model_file
-
+        """None: the bundled default model; a path: a model file written by `unimate export`; a
+        `ModelFile` (a training workdir: `Animator(train.export.from_workdir(workdir))`)."""
         return cls(model_file.resolve(checkpoint), **kw)
 
     # ------------------------------------------------------------------ host-side preparation
@@ -219,8 +146,6 @@ class Animator:
     def text(self):
         """The frozen text encoder behind a disk cache (built on first use: it loads weights)."""
         if self._text is None:  # the trainer's text source: same encoder, width check and cache
-            from unimate_jax.train.task import text_interface
-
             self._text = text_interface(self.config)
         return self._text
 
@@ -231,11 +156,6 @@ class Animator:
     def prepare(self, asset, up_axis: str = "y") -> Rig:
         """A `Rig` from a path (.bvh/.glb/.gltf/.fbx), an `io.RiggedAsset`, an `Animation` or a
         `Skeleton` (source frame)."""
-        from unimate_jax import io, motion, names
-        from unimate_jax.animation import Animation
-        from unimate_jax.model.batch import joint_bucket
-        from unimate_jax.skeleton import Skeleton, descriptors
-
         if isinstance(asset, (str, os.PathLike)):
             asset = io.load(asset)
         skel = asset if isinstance(asset, Skeleton) else asset.skeleton
@@ -261,7 +181,7 @@ class Animator:
         if not isinstance(prompt, str) or not prompt.strip():
             raise AnimateError(f"empty prompt {prompt!r}: describe the motion, e.g. 'walks forward'")
         limit = int(self.config.data.get("text_length", 32))
-        n = len(self.text.encoder.token_ids([prompt])[0])
+        n = self.text.token_count(prompt)
         if n > limit:
             raise AnimateError(f"the prompt has {n} tokens; the model reads at most {limit} "
                                f"(shorten it): {prompt[:60]!r}...")
@@ -286,9 +206,6 @@ class Animator:
         repetition to the next power of two (at most `batch_size`): a group of 3 runs at batch 4,
         not 16, and a bucket compiles at most log2(batch_size) + 1 batch shapes.
         """
-        from unimate_jax.data.loader import fit_text
-        from unimate_jax.model.batch import build_skeleton_batch
-
         mc = self.config.model
         steps = int(steps or self.config.sampling.num_steps)
         if steps < 1:
@@ -332,7 +249,7 @@ class Animator:
                 x = self._run(args, steps, cfg, timings)
                 t1 = time.perf_counter()
                 for n, i in enumerate(chunk):
-                    out[i], locks[i] = self._decode_clip(x[n], requests[i])
+                    out[i], locks[i] = self.decode(x[n], requests[i])
                     if locks[i] is not None:
                         timings["foot_lock"] += locks[i].seconds
                         timings["decode"] -= locks[i].seconds
@@ -342,9 +259,6 @@ class Animator:
         return out
 
     def _run(self, args, steps: int, cfg: float, timings: dict) -> np.ndarray:
-        import jax
-        import jax.numpy as jnp
-
         skel, tokens, tmask, fmask, noise, *known = args
         known_values, known_mask = known or (None, None)
         call = (self.params, jax.random.key(0), skel, tokens, tmask, fmask, known_values,
@@ -359,47 +273,17 @@ class Animator:
         timings["sample"] += time.perf_counter() - t1
         return x
 
-    def _decode(self, x: np.ndarray, request: Request):
-        """The source-frame clip of one sampler output (foot locked when `foot_lock` is on)."""
-        return self._decode_clip(x, request)[0]
+    def compiled_shapes(self) -> set:
+        """(noise shape (B, T, J, 12), token shape (B, L, D), steps, with known values) of every
+        sampler compiled so far: one per batch shape a `generate` call ran."""
+        return set(self._compiled)
 
-    def _decode_clip(self, x: np.ndarray, request: Request):
-        """(source-frame clip, `post.FootLockReport` or None with foot locking off)."""
-        from unimate_jax import motion
-
-        rig = request.rig
-        feats = self.stats.denormalize(x[:, : rig.num_joints].astype(np.float64))
-        if not np.all(np.isfinite(feats)):
-            raise AnimateError("the model produced non-finite values (damaged checkpoint?)")
-        held_root = np.zeros(len(feats), bool)
-        if request.known is not None:  # held entries: the float64 known values, not the f32 ones
-            mask = np.asarray(request.known_mask, bool)
-            known = self.stats.denormalize(np.asarray(request.known, np.float64))
-            feats = np.where(mask[..., None], known, feats)
-            held_root = mask[:, 0]
-        anim = motion.decode(feats, rig.canonical_skeleton, fps=30.0, name=request.prompt[:64],
-                             root=self.root_trajectory)
-        if held_root.any():
-            anim = anim.replace(root_positions=_pin_root(anim.root_positions, feats[:, 0, :3], held_root))
-        if self.ground_clamp:  # canonical frame: y up, the rest pose's lowest joint is the floor
-            from unimate_jax.post import clamp_to_ground
-
-            clamped, lift = clamp_to_ground(anim)
-            if held_root.any():  # a held root stays where it was given
-                root = anim.root_positions.copy()
-                root[:, 1] += np.where(held_root, 0.0, lift)
-                clamped = anim.replace(root_positions=root)
-            anim = clamped
-        report = None
-        if self.foot_lock:  # canonical frame, y up; held entries are skipped (bit-exact)
-            from unimate_jax.post import lock_and_measure
-
-            hold = None if request.known is None else np.asarray(request.known_mask, bool)
-            anim, report = lock_and_measure(anim, rig.standard_names, up=1, hold=hold)
-        if request.frame is not None:
-            return motion.Canonical(anim, request.frame, rig.facing, 30.0).to_source(
-                anim, skeleton=rig.skeleton), report
-        return rig.canonical.to_source(anim, skeleton=rig.skeleton), report
+    def decode(self, x: np.ndarray, request: Request):
+        """(source-frame clip, `post.FootLockReport` or None) of one sampler output x (T, J', 12)
+        in the normalised feature space (J' >= the rig's joints): `decode.decode_clip` with this
+        Animator's stats, root trajectory, ground clamp and foot locking."""
+        return decode_clip(x, request, self.stats, root_trajectory=self.root_trajectory,
+                           ground_clamp=self.ground_clamp, foot_lock=self.foot_lock)
 
     def animate(self, asset, prompts, *, frames=None, seed: int = 0, steps=None, cfg=None,
                 samples: int = 1) -> list:

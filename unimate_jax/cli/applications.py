@@ -15,20 +15,24 @@ import pathlib
 import sys
 import time
 
-from unimate_jax.animate_cli import (CommandError, _check_input, _check_output, _check_writable,
-                                     _common_args, _load_animator, _positive, output_paths,
-                                     print_foot_lock, sampling_times)
+from unimate_jax import applications as apps
+from unimate_jax import io, joint_groups
+from unimate_jax.cli.common import (CommandError, check_input, check_output, check_writable,
+                                    common_args, load_animator, output_paths, positive,
+                                    print_foot_lock, print_times, sampling_times)
+from unimate_jax.motion import resample
+from unimate_jax.preview import render_preview
 
-REST = "rest"
+REST = apps.REST
 
 
 # ----------------------------------------------------------------------------- shared pieces
 def _generation_args(p: argparse.ArgumentParser, frames_help: str | None = None) -> None:
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--samples", type=_positive(int), default=1, help="clips per prompt")
+    p.add_argument("--samples", type=positive(int), default=1, help="clips per prompt")
     if frames_help:
-        p.add_argument("--frames", type=_positive(int), help=frames_help)
-    _common_args(p)
+        p.add_argument("--frames", type=positive(int), help=frames_help)
+    common_args(p)
 
 
 def _check_preview(path, n: int, suffixes=(".gif", ".mp4")) -> list[pathlib.Path]:
@@ -37,7 +41,7 @@ def _check_preview(path, n: int, suffixes=(".gif", ".mp4")) -> list[pathlib.Path
     preview = pathlib.Path(path)
     if preview.suffix.lower() not in suffixes:
         raise CommandError(f"--preview {preview}: expected a {' or '.join(suffixes)} file")
-    _check_writable(preview, "--preview")
+    check_writable(preview, "--preview")
     return output_paths(preview, n)
 
 
@@ -50,23 +54,19 @@ def _prompts(prompts) -> list[str]:
 
 def _check_motion(path: str, flag: str) -> pathlib.Path:
     try:
-        return _check_input(path)
+        return check_input(path)
     except CommandError as e:
         raise CommandError(f"{flag}: {e}") from None
 
 
 def load_source_motion(path, asset, clip, what: str):
     """A motion file's clip matched to the asset's rig (joint names and parents), at 30 fps."""
-    from unimate_jax import applications as apps
-
     motion = apps.load_motion(_check_motion(path, what), clip, what)
     return apps.match_rig(asset.skeleton, motion, f"{what} {path}")
 
 
 def _load(args_asset):
-    from unimate_jax import io
-
-    src = _check_input(args_asset)
+    src = check_input(args_asset)
     asset, source_file = io.load_source(src)
     return src, asset, source_file
 
@@ -91,21 +91,16 @@ def _print_held(plan, clips) -> None:
 
 
 def _write(paths, clips, asset, source_file, previews, titles, timings, t0) -> None:
-    from unimate_jax import io
-
     t1 = time.perf_counter()
     for clip, path in zip(clips, paths):
         io.save_like(path, clip, asset, source_file, name=clip.name or "unimate")
     timings["write"] = time.perf_counter() - t1
     if previews:
-        from unimate_jax.preview import render_preview
-
         t1 = time.perf_counter()
         for clip, path, title in zip(clips, previews, titles):
             render_preview(path, clip, asset if len(asset.vertices) else None, title=title)
         timings["preview"] = time.perf_counter() - t1
-    total = time.perf_counter() - t0
-    print("time: " + ", ".join(f"{k} {v:.2f} s" for k, v in timings.items()) + f"; total {total:.2f} s")
+    print_times(timings, t0)
     for path in list(paths) + list(previews):
         print(f"wrote {path}")
 
@@ -131,7 +126,7 @@ def add_animate_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--chain", action="store_true",
                    help="chain the --prompt segments into one clip, each starting from the "
                         "previous one's last frames")
-    g.add_argument("--overlap", type=_positive(int),
+    g.add_argument("--overlap", type=positive(int),
                    help="frames held from the previous segment (default: a sixth of --frames)")
     g.add_argument("--blend", type=int,
                    help="generated frames after each join eased onto the held motion "
@@ -165,8 +160,6 @@ def animate_titles(args) -> list[str]:
 
 def prepare_keyframes(args, asset):
     """Before the model loads: the frames and the source motion ('rest' or an `Animation`)."""
-    from unimate_jax import applications as apps
-
     at = apps.parse_frames(args.at)
     if args.keyframes_from == REST:
         return at, REST
@@ -180,8 +173,6 @@ def prepare_keyframes(args, asset):
 
 def animate_clips(animator, rig, args, keyframes=None) -> list:
     """The clips of `unimate animate` with --keyframes-from or --chain (None: neither)."""
-    from unimate_jax import applications as apps
-
     if args.chain:
         clips = apps.chain(animator, rig, args.prompt, frames=args.frames, overlap=args.overlap,
                            blend=args.blend, seed=args.seed, samples=args.samples,
@@ -225,10 +216,8 @@ def inbetween_main(argv=None) -> int:
     _generation_args(p)
     args = p.parse_args(argv)
 
-    from unimate_jax import applications as apps
-
     prompts = _prompts(args.prompt)
-    out = _check_output(pathlib.Path(args.out))
+    out = check_output(pathlib.Path(args.out))
     n = len(prompts) * args.samples
     paths, previews = output_paths(out, n), _check_preview(args.preview, n)
     at = apps.parse_frames(args.at)
@@ -246,7 +235,7 @@ def inbetween_main(argv=None) -> int:
             raise CommandError(f"--at {bad[0]} is outside {args.source} ({source.num_frames} "
                                f"frames at 30 fps: 0..{source.num_frames - 1})")
     timings["load"] = time.perf_counter() - t0
-    animator, timings["imports"], timings["checkpoint"] = _load_animator(args)
+    animator, timings["imports"], timings["checkpoint"] = load_animator(args)
     animator.check_frames(at[-1] - at[0] + 1)
     t1 = time.perf_counter()
     rig = animator.prepare(asset)
@@ -286,11 +275,8 @@ def edit_main(argv=None) -> int:
     _generation_args(p, "frames to edit from --start (default: to the end of the motion)")
     args = p.parse_args(argv)
 
-    from unimate_jax import applications as apps
-    from unimate_jax import joint_groups
-
     prompts = _prompts(args.prompt)
-    out = _check_output(pathlib.Path(args.out))
+    out = check_output(pathlib.Path(args.out))
     n = len(prompts) * args.samples
     paths, previews = output_paths(out, n), _check_preview(args.preview, n)
     timings = {}
@@ -307,7 +293,7 @@ def edit_main(argv=None) -> int:
                            f"{motion.num_frames} frames of {args.motion}")
     chosen = joint_groups.resolve_joints(asset.skeleton, args.joints)
     timings["load"] = time.perf_counter() - t0
-    animator, timings["imports"], timings["checkpoint"] = _load_animator(args)
+    animator, timings["imports"], timings["checkpoint"] = load_animator(args)
     animator.check_frames(frames)
     t1 = time.perf_counter()
     rig = animator.prepare(asset)
@@ -346,10 +332,7 @@ def transfer_main(argv=None) -> int:
     _generation_args(p, "clip length at 30 fps (default: the model's, 60)")
     args = p.parse_args(argv)
 
-    from unimate_jax import applications as apps
-    from unimate_jax import io
-
-    srcs = [_check_input(a) for a in args.assets]
+    srcs = [check_input(a) for a in args.assets]
     motion_path = _check_motion(args.motion, "--motion") if args.motion else None
     prompt = args.prompt if args.prompt is not None else apps.caption_of(motion_path)
     if not prompt.strip():
@@ -375,7 +358,7 @@ def transfer_main(argv=None) -> int:
     if motion_path is not None and preview is not None:
         source_clip = apps.load_motion(motion_path, None, "motion")
     timings["load"] = time.perf_counter() - t0
-    animator, timings["imports"], timings["checkpoint"] = _load_animator(args)
+    animator, timings["imports"], timings["checkpoint"] = load_animator(args)
     frames = animator.check_frames(args.frames)
     t1 = time.perf_counter()
     rigs = [animator.prepare(asset) for asset, _ in loaded]
@@ -405,8 +388,6 @@ def transfer_main(argv=None) -> int:
         assets = [a for a, _ in loaded]
         titles = [s.stem for s in srcs]
         if source_clip is not None:  # the source over the same time span as the clips
-            from unimate_jax.motion import resample
-
             src30 = resample(source_clip, 30.0)
             src30 = src30.replace(rotations=src30.rotations[:frames],
                                   root_positions=src30.root_positions[:frames],
@@ -416,8 +397,7 @@ def transfer_main(argv=None) -> int:
             titles = [f"source: {motion_path.stem}"] + titles
         apps.side_by_side(preview, clips, assets, titles)
         timings["preview"] = time.perf_counter() - t1
-    total = time.perf_counter() - t0
-    print("time: " + ", ".join(f"{k} {v:.2f} s" for k, v in timings.items()) + f"; total {total:.2f} s")
+    print_times(timings, t0)
     for files in paths:
         for path in files:
             print(f"wrote {path}")

@@ -1,9 +1,10 @@
-"""`unimate evaluate`: generate a held-out split through `unimate sample` and report its metrics.
+"""`unimate evaluate`: generate a held-out split (`inference.batch`, as `unimate sample` does) and
+report its metrics.
 
-Arguments and paths are checked before anything heavy is imported, so bad input (a missing
-checkpoint, an unknown split, a Truebones split without its data) fails fast with one `error:`
-line and exit code 2. JAX is imported only by the sampling step, and not at all when every clip
-of the output folder exists already.
+Arguments and paths are checked before anything is generated, so bad input (a missing
+checkpoint, an unknown split, a Truebones split without its data) fails with one `error:` line
+and exit code 2. JAX is imported only by the sampling step, and not at all when every clip of
+the output folder exists already.
 """
 from __future__ import annotations
 
@@ -11,11 +12,12 @@ import argparse
 import json
 import pathlib
 
-from unimate_jax.animate_cli import _positive
-from unimate_jax.errors import UnimateError
+from unimate_jax.cli.common import CommandError, enable_compilation_cache, positive
+from unimate_jax.eval import protocol
+from unimate_jax.fileio import atomic_write_text
 
 
-class EvaluateError(UnimateError):
+class EvaluateError(CommandError):
     """Bad arguments or paths of `unimate evaluate`."""
 
 
@@ -29,6 +31,7 @@ def _writable_file(path: pathlib.Path, flag: str) -> pathlib.Path:
 
 
 def main(argv=None) -> int:
+    """`unimate evaluate --config SPLIT --checkpoint C [options]`."""
     p = argparse.ArgumentParser(prog="unimate evaluate", description=(
         "Evaluate a checkpoint on a held-out split: generate every (rig, prompt) with `unimate "
         "sample` (resumable: existing clips are kept), then report FID, diversity, Skate/Slide, "
@@ -40,10 +43,10 @@ def main(argv=None) -> int:
                    help="a model file (.npz of `unimate export`), a training workdir, or 'default' "
                         "for the bundled model")
     p.add_argument("--out", help="evaluation folder: rigs, pairs.jsonl, clips/ (default: evaluation/<split>)")
-    p.add_argument("--samples", type=_positive(int), help="clips per prompt (default: the split's, 5)")
-    p.add_argument("--steps", type=_positive(int), help="Euler steps (default: the model's)")
+    p.add_argument("--samples", type=positive(int), help="clips per prompt (default: the split's, 5)")
+    p.add_argument("--steps", type=positive(int), help="Euler steps (default: the model's)")
     p.add_argument("--cfg", type=float, help="classifier-free guidance scale (default: the model's)")
-    p.add_argument("--batch-size", "--batch_size", type=_positive(int), default=16,
+    p.add_argument("--batch-size", type=positive(int), default=16,
                    help="clips per sampler call (default 16)")
     p.add_argument("--data-dir", help="your Truebones Zoo folder (<Character>/*.bvh), for the truebones split")
     p.add_argument("--text-model", help="the text-consistency judge (.npz; default: the bundled one)")
@@ -59,8 +62,6 @@ def main(argv=None) -> int:
     if args.data_dir and not pathlib.Path(args.data_dir).is_dir():
         raise EvaluateError(f"--data-dir {args.data_dir}: folder not found")
 
-    from unimate_jax.eval import protocol
-
     out = pathlib.Path(args.out) if args.out else protocol.default_out(args.config)
     if out.exists() and not out.is_dir():
         raise EvaluateError(f"--out {out} exists and is not a folder")
@@ -69,11 +70,10 @@ def main(argv=None) -> int:
     # The split is checked (config, Truebones data) before the output folder is created.
     protocol.check_split(args.config, args.data_dir)
 
+    enable_compilation_cache(min_compile_time_s=0.2)  # as `unimate sample`: the sampler compiles in ~1 s
     report = protocol.evaluate(args.config, checkpoint=checkpoint, out=out, samples=args.samples,
                                steps=args.steps, cfg=args.cfg, batch_size=args.batch_size,
                                data_dir=args.data_dir, text_model=args.text_model)
-    from unimate_jax.fileio import atomic_write_text
-
     print(protocol.format_table(report))
     for path, text in ((json_path, json.dumps(report, indent=1, allow_nan=False) + "\n"),
                        (md_path, protocol.format_markdown(report))):

@@ -1,0 +1,89 @@
+"""The `unimate` command line: one module per command under `unimate_jax.cli`, the shared
+arguments and checks in `cli.common`.
+
+This module only dispatches: each command's module is imported when that command runs
+(`importlib`), so that `unimate --help` and `unimate inspect` never import JAX. Errors caused by
+bad input (`UnimateError`, missing files) are printed as one line with exit code 2.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import os
+import sys
+
+from unimate_jax import __version__
+from unimate_jax.errors import UnimateError
+
+# name -> (module:function taking argv, one-line description)
+COMMANDS = {
+    "animate": ("unimate_jax.cli.animate:main", "animate a rigged asset (.glb/.gltf/.bvh/.fbx) from a text prompt"),
+    "sample": ("unimate_jax.cli.sample:main", "batch sampling for evaluation from a JSONL of (asset, prompt, seed, frames)"),
+    "inbetween": ("unimate_jax.cli.applications:inbetween_main", "in-betweening: a clip from one pose of a motion to another, under a prompt"),
+    "edit": ("unimate_jax.cli.applications:edit_main", "motion editing: resample chosen joints (upper_body, left_arm, names) under a new prompt"),
+    "transfer": ("unimate_jax.cli.applications:transfer_main", "text-mediated transfer: one prompt (or a motion's caption) animates several rigs"),
+    "evaluate": ("unimate_jax.cli.evaluate:main", "evaluate a checkpoint on a held-out split (FID, diversity, foot sliding, text consistency)"),
+    "export": ("unimate_jax.cli.export:main", "write a training workdir's EMA params + stats + config as one model file"),
+    "convert": ("unimate_jax.cli.convert:main", "convert a released UniMate checkpoint (official experiment folder) into one model file"),
+    "inspect": ("unimate_jax.cli.inspect:main", "print joints, frames, fps, standardised names and the facing pair of a BVH/GLB file"),
+    "model-info": ("unimate_jax.cli.model_info:main", "print the parameter count and forward FLOPs of a model config"),
+    "zoo": ("unimate_jax.cli.zoo:main", "generate the procedural skeleton zoo (BVH + captions)"),
+    "preprocess": ("unimate_jax.cli.preprocess:main", "curate BVH/glTF sources into training shards (Alg. 1)"),
+    "train": ("unimate_jax.cli.train:main", "train TADiT from a config (resumes automatically)"),
+}
+
+
+def _top_level_help() -> str:
+    lines = ["usage: unimate COMMAND [ARGS...]", "", "UniMate in JAX: animate skeletons of any topology from text.", "", "commands:"]
+    lines += [f"  {name:<12} {desc}" for name, (_, desc) in COMMANDS.items()]
+    lines += ["", "Run `unimate COMMAND --help` for the options of a command."]
+    return "\n".join(lines)
+
+
+class UsageError(UnimateError):
+    """Bad command-line arguments (argparse's complaint, as one line)."""
+
+
+def _raise_usage_error(parser: argparse.ArgumentParser, message: str):
+    raise UsageError(f"{parser.prog}: {message} (see {parser.prog} --help)")
+
+
+def command(name: str):
+    """The `main(argv)` of `unimate NAME` (imports its module)."""
+    module_name, _, func = COMMANDS[name][0].partition(":")
+    return getattr(importlib.import_module(module_name), func)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ("-h", "--help", "help"):
+        print(_top_level_help())
+        return 0
+    if argv[0] in ("-V", "--version"):
+        print(f"unimate-jax {__version__}")
+        return 0
+    name, rest = argv[0], argv[1:]
+    if name not in COMMANDS:
+        print(f"error: unknown command {name!r}; choose from {', '.join(COMMANDS)}", file=sys.stderr)
+        return 2
+    # argparse prints two lines (usage + error) and exits; every subcommand's parser reports a
+    # bad argument as one `error:` line with exit code 2 instead.
+    default_error = argparse.ArgumentParser.error
+    argparse.ArgumentParser.error = _raise_usage_error
+    try:
+        return command(name)(rest) or 0
+    except UnimateError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:  # `unimate inspect X | head`: the reader left, which is fine
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
+    except OSError as e:  # missing files, unwritable outputs, full disks: one line, exit 2
+        where = f": {e.filename}" if getattr(e, "filename", None) else ""
+        print(f"error: {e.strerror or e}{where}", file=sys.stderr)
+        return 2
+    finally:
+        argparse.ArgumentParser.error = default_error

@@ -1,0 +1,94 @@
+"""`unimate animate`: one rig and one or more prompts -> clips in the asset's own format.
+
+Arguments and paths are checked before JAX loads (`common.load_animator`), so bad input fails
+fast with one `error:` line. The keyframe and chain options are `cli.applications`'.
+"""
+from __future__ import annotations
+
+import argparse
+import pathlib
+import sys
+import time
+
+from unimate_jax import io
+from unimate_jax.cli import applications, common
+from unimate_jax.preview import render_preview
+
+
+def main(argv=None) -> int:
+    """`unimate animate --asset A --prompt P --out F [options]`."""
+    p = argparse.ArgumentParser(prog="unimate animate", description=(
+        "Animate a rigged asset from a text prompt. GLB/glTF in -> GLB out (meshes, materials, "
+        "skin and node names kept, one animation added); BVH in -> BVH out (joint names, "
+        "hierarchy, offsets and channel layout kept); FBX in (needs the assimp command line) "
+        "-> GLB out."))
+    p.add_argument("--asset", required=True, help="the rig: .glb, .gltf, .bvh or .fbx")
+    p.add_argument("--prompt", required=True, action="append",
+                   help="what the rig should do, e.g. 'walks forward' (repeatable: one clip per prompt)")
+    p.add_argument("--out", required=True, help="output file (.glb or .bvh); several clips get _0.._N-1")
+    p.add_argument("--frames", type=common.positive(int), help="clip length at 30 fps (default: the model's, 60)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--samples", type=common.positive(int), default=1, help="clips per prompt")
+    p.add_argument("--preview", help="also render a preview .gif (or .mp4 with ffmpeg)")
+    common.common_args(p)
+    applications.add_animate_args(p)  # --keyframes-from/--at/--clip, --chain/--overlap
+    args = p.parse_args(argv)
+    applications.check_animate_args(args)
+
+    src = common.check_input(args.asset)
+    out = common.check_output(pathlib.Path(args.out))
+    if out.suffix.lower() == ".bvh" and src.suffix.lower() != ".bvh":
+        print(f"note: writing a BVH of the skeleton only (the mesh of {src.name} is not in it)",
+              file=sys.stderr)
+    n = applications.animate_outputs(args)
+    paths = common.output_paths(out, n)
+    previews = []
+    if args.preview:
+        preview = pathlib.Path(args.preview)
+        if preview.suffix.lower() not in (".gif", ".mp4"):
+            raise common.CommandError(f"--preview {preview}: expected a .gif or .mp4 file")
+        common.check_writable(preview, "--preview")
+        previews = common.output_paths(preview, n)
+
+    timings = {}
+    t0 = time.perf_counter()
+    asset, source_file = io.load_source(src)
+    keyframes = applications.prepare_keyframes(args, asset) if args.keyframes_from else None
+    timings["load asset"] = time.perf_counter() - t0
+    animator, timings["imports"], timings["checkpoint"] = common.load_animator(args)
+    mf = animator.model_file
+    t1 = time.perf_counter()
+    rig = animator.prepare(asset)  # names, facing pair, canonical rig, descriptors, name embeddings
+    timings["rig"] = time.perf_counter() - t1
+    skel = rig.skeleton
+    fp = rig.facing
+    pair = ("none (rest facing kept)" if fp.right is None else
+            f"{skel.names[fp.right]!r} / {skel.names[fp.left]!r} ({fp.source})")
+    print(f"asset: {src} ({skel.num_joints} joints, joint bucket {rig.bucket}, "
+          f"{len(asset.vertices)} vertices)")
+    print(f"facing pair: {pair}")
+    print(f"checkpoint: {mf.source} (step {mf.step}, {mf.param_count:,} params, "
+          f"{animator.config.model.dtype})")
+    if args.chain or keyframes:
+        clips = applications.animate_clips(animator, rig, args, keyframes)
+    else:
+        clips = animator.animate(rig, args.prompt, frames=args.frames, seed=args.seed,
+                                 steps=args.steps, cfg=args.cfg, samples=args.samples)
+    common.sampling_times(animator, timings)
+    common.print_foot_lock(animator.last_foot_lock, [p.name for p in paths])
+    t1 = time.perf_counter()
+    for clip, path in zip(clips, paths):
+        io.save_like(path, clip, asset, source_file, name=clip.name or "unimate")
+    timings["write"] = time.perf_counter() - t1
+    if previews:
+        t1 = time.perf_counter()
+        prompts = applications.animate_titles(args)
+        for clip, path, prompt in zip(clips, previews, prompts):
+            render_preview(path, clip, asset if len(asset.vertices) else None, title=prompt)
+        timings["preview"] = time.perf_counter() - t1
+    common.print_times(timings, t0)
+    for path in paths:
+        print(f"wrote {path}")
+    for path in previews:
+        print(f"wrote {path}")
+    return 0

@@ -1,0 +1,169 @@
+"""What the generating commands share: the common arguments, the input / output checks, the
+model loading (with the persistent compilation cache, a process-wide setting), and the lines
+every command prints (stage times, foot locking).
+
+Bad arguments raise `CommandError`, which `cli.main` prints as one `error:` line (exit 2).
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import pathlib
+import sys
+import time
+
+from unimate_jax.caches import cache_root
+from unimate_jax.errors import UnimateError
+from unimate_jax.inference.batch import PairsError, check_asset, print_foot_lock  # noqa: F401
+
+OUTPUT_SUFFIXES = (".bvh", ".glb")
+
+
+class CommandError(UnimateError):
+    """Bad arguments or paths of a `unimate` command."""
+
+
+def check_input(path: str) -> pathlib.Path:
+    """An existing asset of a type we read (.bvh, .glb, .gltf, .fbx)."""
+    try:
+        return check_asset(path)
+    except PairsError as e:
+        raise CommandError(str(e)) from None
+
+
+def check_writable(path: pathlib.Path, flag: str = "--out") -> pathlib.Path:
+    """`path` must be a file name in an existing, writable folder."""
+    parent = path.parent if str(path.parent) else pathlib.Path(".")
+    if not parent.is_dir():
+        raise CommandError(f"{flag} {path}: folder {parent} does not exist")
+    if not os.access(parent, os.W_OK):
+        raise CommandError(f"{flag} {path}: folder {parent} is not writable")
+    if path.is_dir():
+        raise CommandError(f"{flag} {path} is a folder; give a file name")
+    return path
+
+
+def check_output(path: pathlib.Path) -> pathlib.Path:
+    """A writable output whose suffix is one we write."""
+    if path.suffix.lower() not in OUTPUT_SUFFIXES:
+        raise CommandError(f"--out {path}: unsupported output type {path.suffix or '(none)'!r}; "
+                           f"expected {' or '.join(OUTPUT_SUFFIXES)}")
+    return check_writable(path)
+
+
+def check_folder(out: pathlib.Path, flag: str = "--out") -> pathlib.Path:
+    """An output folder: absent (created later) or an existing folder."""
+    if out.exists() and not out.is_dir():
+        raise CommandError(f"{flag} {out} exists and is not a folder")
+    return out
+
+
+def output_paths(out: pathlib.Path, n: int) -> list[pathlib.Path]:
+    """`OUT` for one clip, `OUT_0 .. OUT_{n-1}` (before the suffix) for several."""
+    if n == 1:
+        return [out]
+    return [out.with_name(f"{out.stem}_{k}{out.suffix}") for k in range(n)]
+
+
+def positive(kind):
+    """An argparse type: `kind(text)` that must be > 0."""
+    def parse(text):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+        if value <= 0:
+            raise argparse.ArgumentTypeError(f"must be > 0, got {text!r}")
+        return value
+    return parse
+
+
+def common_args(p: argparse.ArgumentParser) -> None:
+    """--steps, --cfg, --checkpoint, --foot-lock, --precision, --root-trajectory."""
+    p.add_argument("--steps", type=positive(int), help="Euler steps (default: the model's, 50)")
+    p.add_argument("--cfg", type=float, help="classifier-free guidance scale (default: the model's; "
+                                             "2 for the bundled model, 3 in configs/paper.py)")
+    p.add_argument("--checkpoint", help="a training workdir (its EMA params) or a model file "
+                                        "(.npz from `unimate export`); default: the bundled model")
+    p.add_argument("--foot-lock", action="store_true",
+                   help="pin planted feet (contact joints from the joint names, DLS IK over up to "
+                        "three parents; held keyframes and joints are left exact) and print skate "
+                        "before -> after per clip")
+    p.add_argument("--precision", choices=("float32", "bfloat16"),
+                   help="compute dtype of the sampler (default: the model's, float32); bfloat16 "
+                        "runs the matmuls in bf16 with float32 accumulation: faster for large "
+                        "models on CPUs with AMX and on GPUs, outputs differ at bf16 rounding")
+    p.add_argument("--root-trajectory",
+                   choices=("fused", "position", "velocity", "hybrid"),
+                   help="how the root path is read from the sampled features (default fused: the "
+                        "least-squares path of the position and velocity channels; position: the "
+                        "position channel, jittery on generated clips; velocity: the integrated "
+                        "velocities, which drift; hybrid: x/z integrated, y from the positions)")
+
+
+def enable_compilation_cache(config=None, min_compile_time_s: float | None = None) -> str:
+    """JAX's persistent compilation cache in `<cache>/xla` (`caches.cache_root`), so a resumed
+    run or a second `unimate animate` skips compiling; a `$JAX_COMPILATION_CACHE_DIR` of the
+    user's (or of an earlier call) wins. Process-wide, so only the commands switch it on.
+    Returns the folder.
+
+    Before JAX is imported this sets JAX's own environment variables (so a command that finds
+    nothing to compute never imports JAX); after, it updates `jax.config`."""
+    if os.environ.get("JAX_COMPILATION_CACHE_DIR"):
+        return os.environ["JAX_COMPILATION_CACHE_DIR"]
+    path = str(cache_root(config) / "xla")
+    settings = {"jax_compilation_cache_dir": path}
+    if min_compile_time_s is not None:
+        settings["jax_persistent_cache_min_compile_time_secs"] = float(min_compile_time_s)
+    if "jax" in sys.modules:
+        for name, value in settings.items():
+            sys.modules["jax"].config.update(name, value)
+    else:
+        for name, value in settings.items():
+            os.environ[name.upper()] = str(value)
+    return path
+
+
+def load_model_file(checkpoint):
+    """The ModelFile of --checkpoint: None (the bundled model), a model file or a workdir."""
+    # Imported here: JAX after the arguments are checked, the trainer (Orbax) only for a workdir.
+    from unimate_jax.inference import model_file
+
+    if checkpoint is not None and pathlib.Path(checkpoint).expanduser().is_dir():
+        from unimate_jax.train.export import from_workdir
+
+        return from_workdir(pathlib.Path(checkpoint).expanduser())
+    return model_file.resolve(checkpoint)
+
+
+def load_animator(args):
+    """(Animator of --checkpoint with --foot-lock/--precision/--root-trajectory, seconds of the
+    imports, seconds of loading the checkpoint). The sampler compiles in ~1 s, so its
+    executables are cached from 0.2 s on (the default floor is 1 s)."""
+    t0 = time.perf_counter()
+    # Imported here, after the arguments and paths are checked (bad input fails before JAX
+    # loads), and timed: the `imports` stage of the `time:` line.
+    import jax  # noqa: F401  (the largest import)
+
+    from unimate_jax.inference.animator import Animator
+
+    t1 = time.perf_counter()
+    mf = load_model_file(args.checkpoint)
+    enable_compilation_cache(mf.config, min_compile_time_s=0.2)
+    animator = Animator(mf, foot_lock=args.foot_lock, precision=args.precision,
+                        root_trajectory=args.root_trajectory)
+    return animator, t1 - t0, time.perf_counter() - t1
+
+
+def sampling_times(animator, timings: dict) -> None:
+    """The Animator's stage times of its last call into a command's `time:` line."""
+    for key in ("text", "compile", "sample", "decode"):
+        timings[key] = animator.timings.get(key, 0.0)
+    if "foot_lock" in animator.timings:
+        timings["foot lock"] = animator.timings["foot_lock"]
+
+
+def print_times(timings: dict, t0: float) -> None:
+    """`time: stage s, ...; total s` since `t0` (perf_counter)."""
+    total = time.perf_counter() - t0
+    print("time: " + ", ".join(f"{k} {v:.2f} s" for k, v in timings.items()) + f"; total {total:.2f} s")

@@ -1,0 +1,28 @@
+"""`unimate model-info`: parameter count and forward FLOPs of a model config (`model.info`)."""
+from __future__ import annotations
+
+import argparse
+import json
+
+from unimate_jax.config_loading import load_config
+from unimate_jax.model.info import model_info
+
+
+def main(argv=None) -> int:
+    """`unimate model-info --config C [--batch B] [--frames T] [--joints J] [--json]`."""
+    p = argparse.ArgumentParser(prog="unimate model-info",
+                                description="Parameter count and forward FLOPs of a TADiT config (`unimate model-info`).")
+    p.add_argument("--config", required=True, help="configs/X.py[:variant,...]")
+    p.add_argument("--batch", type=int, default=1)
+    p.add_argument("--frames", type=int, default=None, help="default: config.model.num_frames")
+    p.add_argument("--joints", type=int, default=None, help="padded up to a joint bucket")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    args = p.parse_args(argv)
+    info = model_info(load_config(args.config), args.batch, args.frames, args.joints)
+    if args.json:
+        print(json.dumps(info))
+    else:
+        print(f"params: {info['params']:,} ({info['params'] / 1e6:.2f} M)")
+        print(f"forward FLOPs at B={info['batch']}, T={info['frames']}, J={info['joints']}: "
+              f"{info['flops'] / 1e9:.2f} GFLOP")
+    return 0

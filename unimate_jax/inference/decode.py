@@ -1,0 +1,57 @@
+"""One sampler output -> one clip in the asset's own frame: de-normalise, hold the known
+entries, decode the features (`motion.decode`), pin a held root, clamp to the ground, lock the
+feet (optional), and map the canonical frame back to the asset's (`Canonical.to_source`)."""
+from __future__ import annotations
+
+import numpy as np
+
+from unimate_jax import motion
+from unimate_jax.inference.request import AnimateError, Request
+from unimate_jax.post import clamp_to_ground, lock_and_measure, rig_ground_level
+
+
+def pin_root(root: np.ndarray, target: np.ndarray, held: np.ndarray) -> np.ndarray:
+    """Root path (T, 3) through `target` (T, 3) at the held frames (T,) bool: the decoded path
+    (any root trajectory mode) plus a piecewise-linear correction between held frames (constant
+    beyond them)."""
+    idx = np.flatnonzero(held)
+    frames = np.arange(len(root))
+    err = target[idx] - root[idx]
+    fix = np.stack([np.interp(frames, idx, err[:, d]) for d in range(3)], axis=1)
+    out = root + fix
+    out[held] = target[held]
+    return out
+
+
+def decode_clip(x: np.ndarray, request: Request, stats, *, root_trajectory: str = "fused",
+                ground_clamp: bool = True, foot_lock: bool = False):
+    """(source-frame `Animation`, `post.FootLockReport` or None with foot locking off).
+
+    x: (T, J', 12) sampler output in the normalised feature space of `stats`
+    (`motion.FeatureStats`), J' >= the rig's joints (padding is dropped). Held entries of the
+    request (`known_mask`) are decoded from the float64 `known` values, so they stay exact.
+    """
+    rig = request.rig
+    feats = stats.denormalize(x[:, : rig.num_joints].astype(np.float64))
+    if not np.all(np.isfinite(feats)):
+        raise AnimateError("the model produced non-finite values (damaged checkpoint?)")
+    held_root = np.zeros(len(feats), bool)
+    if request.known is not None:  # held entries: the float64 known values, not the f32 ones
+        mask = np.asarray(request.known_mask, bool)
+        known = stats.denormalize(np.asarray(request.known, np.float64))
+        feats = np.where(mask[..., None], known, feats)
+        held_root = mask[:, 0]
+    anim = motion.decode(feats, rig.canonical_skeleton, fps=30.0, name=request.prompt[:64],
+                         root=root_trajectory)
+    if held_root.any():
+        anim = anim.replace(root_positions=pin_root(anim.root_positions, feats[:, 0, :3], held_root))
+    if ground_clamp:  # canonical frame, y up: the floor where the asset's own clip stands
+        anim, _ = clamp_to_ground(anim, rig_ground_level(rig), hold_root=held_root)  # held roots stay
+    report = None
+    if foot_lock:  # canonical frame, y up; held entries are skipped (bit-exact)
+        hold = None if request.known is None else np.asarray(request.known_mask, bool)
+        anim, report = lock_and_measure(anim, rig.standard_names, up=1, hold=hold)
+    if request.frame is not None:
+        return motion.Canonical(anim, request.frame, rig.facing, 30.0).to_source(
+            anim, skeleton=rig.skeleton), report
+    return rig.canonical.to_source(anim, skeleton=rig.skeleton), report

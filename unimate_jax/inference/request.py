@@ -1,0 +1,73 @@
+"""What the sampler is asked for: a prepared `Rig` and one `Request` per clip (numpy only).
+
+Kept apart from `animator` (which imports JAX) so that batch sampling can read and check its
+pairs, and the CLI its arguments, before JAX loads.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from unimate_jax.errors import UnimateError
+
+
+class AnimateError(UnimateError, ValueError):
+    """A request the model cannot serve: bad prompt, too many joints, impossible frame count."""
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Rig:
+    """A rig prepared for sampling (everything host-side that does not depend on the prompt).
+
+    Attributes:
+      skeleton: the asset's own skeleton (source frame, units, raw names, BFS order).
+      standard_names: (J,) standardised joint names.
+      facing: the `names.FacingPair` used for canonicalisation.
+      canonical: `motion.Canonical` of the rest pose (its transform maps outputs back).
+      descriptors: `skeleton.Descriptors` of the canonical skeleton.
+      name_embeddings: (J, Dn) float32 text embeddings of the standardised names.
+      bucket: padded joint count.
+      asset: the `io.RiggedAsset` it came from (None for a bare skeleton).
+    """
+
+    skeleton: object
+    standard_names: tuple
+    facing: object
+    canonical: object
+    descriptors: object
+    name_embeddings: np.ndarray
+    bucket: int
+    asset: object = None
+
+    @property
+    def num_joints(self) -> int:
+        return self.skeleton.num_joints
+
+    @property
+    def canonical_skeleton(self):
+        return self.canonical.animation.skeleton
+
+
+@dataclasses.dataclass(frozen=True)
+class Request:
+    """One clip to generate: a rig, a prompt, a seed, the sample index and the frame count.
+
+    Known values (keyframes, in-betweening, editing, expansion; `unimate_jax.applications`):
+      known: optional (frames, J, 12) features in the model's normalised feature space
+        (`stats.normalize` of `motion.encode` in the clip's canonical frame).
+      known_mask: (frames, J) bool, where `known` is held: the sampler keeps those entries on
+        the linear path and the decoded clip reproduces them exactly (the float64 `known` is
+        decoded there, and the root is pinned at frames whose root is held).
+      frame: the clip's canonical frame as a `motion.CanonicalTransform` of the asset's frame
+        (None: the rig's rest frame, `rig.canonical.transform`); decoding maps back with it.
+    """
+
+    rig: Rig
+    prompt: str
+    seed: int = 0
+    sample: int = 0
+    frames: int = 60
+    known: np.ndarray | None = dataclasses.field(default=None, compare=False)
+    known_mask: np.ndarray | None = dataclasses.field(default=None, compare=False)
+    frame: object = dataclasses.field(default=None, compare=False)
