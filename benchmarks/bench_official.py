@@ -220,12 +220,13 @@ def main() -> int:
     p.add_argument("--json", type=pathlib.Path, help="also write the results here")
     args = p.parse_args()
     res = run(args)
-    print("\n| run | seconds | matmul-GFLOP | official / ours (s) | nfe |")
-    print("|---|---|---|---|---|")
+    print("\n| run | seconds | matmul-GFLOP | official / ours (s) | official / ours (matmul-GFLOP) | nfe |")
+    print("|---|---|---|---|---|---|")
+    fmt = lambda v: "" if v is None else f"{v:.2f}"
     for name, row in res["rows"].items():
-        ratio = row.get("official_over_ours_seconds")
         print(f"| {name} | {row['seconds']:.2f} | {row['matmul_gflop']:.0f} | "
-              f"{'' if ratio is None else f'{ratio:.2f}'} | {row.get('nfe', '')} |")
+              f"{fmt(row.get('official_over_ours_seconds'))} | "
+              f"{fmt(row.get('official_over_ours_matmul_gflop'))} | {row.get('nfe', '')} |")
     if args.json:
         args.json.write_text(json.dumps(res, indent=2))
     return 0
