@@ -50,6 +50,8 @@ def main(argv=None) -> int:
         common.check_writable(preview, "--preview")
         previews = common.output_paths(preview, n)
 
+    if common.is_converted(args.checkpoint):
+        return animate_converted(args, src, paths, previews)
     timings = {}
     t0 = time.perf_counter()
     asset, source_file = io.load_source(src)
@@ -90,5 +92,64 @@ def main(argv=None) -> int:
     for path in paths:
         print(f"wrote {path}")
     for path in previews:
+        print(f"wrote {path}")
+    return 0
+
+
+def animate_converted(args, src, paths, previews) -> int:
+    """`unimate animate` with a converted released model (`official.animator`)."""
+    if args.chain:
+        raise common.CommandError("--chain (motion expansion) is not supported for converted "
+                                  "models yet")
+    common.check_official_args(args)
+    timings = {}
+    t0 = time.perf_counter()
+    asset, source_file = io.load_source(src)
+    keyframes = applications.prepare_keyframes(args, asset) if args.keyframes_from else None
+    if keyframes is not None and max(keyframes[0]) >= 60:
+        raise common.CommandError(f"--at {args.at}: the released models generate 60 frames (0..59)")
+    if keyframes is not None and keyframes[1] != applications.REST \
+            and max(keyframes[0]) >= keyframes[1].num_frames - 1:
+        raise common.CommandError(f"--at {args.at}: {args.keyframes_from} has "
+                                  f"{keyframes[1].num_frames} poses, i.e. feature frames "
+                                  f"0..{keyframes[1].num_frames - 2} (F poses give F - 1)")
+    fps = asset.animations[0].fps if asset.animations else 30.0
+    timings["load asset"] = time.perf_counter() - t0
+    animator, timings["imports"], timings["checkpoint"] = common.load_official(
+        args, [(asset.skeleton, fps)])
+    t1 = time.perf_counter()
+    prepared = animator.prepare(asset)
+    timings["rig"] = time.perf_counter() - t1
+    rig = prepared.rig
+    print(f"asset: {src} ({rig.num_joints} joints in {animator.slots} slots, "
+          f"{len(asset.vertices)} vertices)")
+    print(f"facing pair: {rig.names[rig.face[0]]!r} / {rig.names[rig.face[1]]!r}")
+    print(f"checkpoint: {args.checkpoint} (converted {animator.model.family}, normalization "
+          f"{animator.normalization}, solver {animator.solver})")
+    if keyframes is not None:
+        # The official replacement-style Euler: whole frames of the source held (frame k of the
+        # source's 60-frame window at frame k of the clip).
+        at, source = keyframes
+        motion = animator.rest_motion(prepared) if source == applications.REST else source
+        known = animator.known_features(prepared, motion, 0)
+        clips = animator.generate_held(prepared, args.prompt, known, animator.frame_mask(at),
+                                       seed=args.seed, samples=args.samples, steps=args.steps,
+                                       cfg=args.cfg)
+        print(f"keyframes: frames {list(at)} of {args.keyframes_from} held")
+    else:
+        clips = animator.animate(prepared, args.prompt, seed=args.seed, steps=args.steps,
+                                 cfg=args.cfg, samples=args.samples)
+    for key in ("text", "sample", "decode"):
+        timings[key] = animator.timings.get(key, 0.0)
+    t1 = time.perf_counter()
+    for clip, path in zip(clips, paths):
+        io.save_like(path, clip, asset, source_file, name=clip.name or "unimate")
+    timings["write"] = time.perf_counter() - t1
+    if previews:
+        prompts = [p for p in args.prompt for _ in range(args.samples)]
+        for clip, path, prompt in zip(clips, previews, prompts):
+            render_preview(path, clip, asset if len(asset.vertices) else None, title=prompt)
+    common.print_times(timings, t0)
+    for path in list(paths) + list(previews):
         print(f"wrote {path}")
     return 0

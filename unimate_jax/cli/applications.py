@@ -17,9 +17,10 @@ import time
 
 from unimate_jax import applications as apps
 from unimate_jax import io, joint_groups
-from unimate_jax.cli.common import (CommandError, check_input, check_output, check_writable,
-                                    common_args, load_animator, output_paths, positive,
-                                    print_foot_lock, print_times, sampling_times)
+from unimate_jax.cli.common import (CommandError, check_input, check_official_args, check_output,
+                                    check_writable, common_args, is_converted, load_animator,
+                                    load_official, output_paths, positive, print_foot_lock,
+                                    print_times, sampling_times)
 from unimate_jax.motion import resample
 from unimate_jax.preview import render_preview
 
@@ -223,6 +224,8 @@ def inbetween_main(argv=None) -> int:
     at = apps.parse_frames(args.at)
     if len(at) < 2:
         raise CommandError(f"--at {args.at}: in-betweening needs a start and an end frame")
+    if is_converted(args.checkpoint):
+        return _held_converted(args, prompts, paths, previews, "inbetween", at=at)
     timings = {}
     t0 = time.perf_counter()
     src, asset, source_file = _load(args.asset)
@@ -279,6 +282,8 @@ def edit_main(argv=None) -> int:
     out = check_output(pathlib.Path(args.out))
     n = len(prompts) * args.samples
     paths, previews = output_paths(out, n), _check_preview(args.preview, n)
+    if is_converted(args.checkpoint):
+        return _held_converted(args, prompts, paths, previews, "edit")
     timings = {}
     t0 = time.perf_counter()
     src, asset, source_file = _load(args.asset)
@@ -358,22 +363,42 @@ def transfer_main(argv=None) -> int:
     if motion_path is not None and preview is not None:
         source_clip = apps.load_motion(motion_path, None, "motion")
     timings["load"] = time.perf_counter() - t0
-    animator, timings["imports"], timings["checkpoint"] = load_animator(args)
+    converted = is_converted(args.checkpoint)
+    if converted:  # a converted released model (`official.animator`): one slot count, one sampler
+        check_official_args(args)
+        animator, timings["imports"], timings["checkpoint"] = load_official(
+            args, [(a.skeleton, a.animations[0].fps if a.animations else 30.0, s)
+                   for (a, _), s in zip(loaded, srcs)])
+    else:
+        animator, timings["imports"], timings["checkpoint"] = load_animator(args)
     frames = animator.check_frames(args.frames)
     t1 = time.perf_counter()
     rigs = [animator.prepare(asset) for asset, _ in loaded]
     timings["rig"] = time.perf_counter() - t1
-    mf = animator.model_file
     print(f"prompt: {prompt!r}" + (f" (caption of {motion_path})" if motion_path else ""))
-    print(f"checkpoint: {mf.source} (step {mf.step}, {mf.param_count:,} params)")
+    if converted:
+        print(f"checkpoint: {args.checkpoint} (converted {animator.model.family})")
+    else:
+        mf = animator.model_file
+        print(f"checkpoint: {mf.source} (step {mf.step}, {mf.param_count:,} params)")
     buckets = {}
     for s, rig in zip(srcs, rigs):
         buckets.setdefault(rig.bucket, []).append(f"{s.name} ({rig.num_joints} joints)")
     for b, members in sorted(buckets.items()):
         print(f"joint bucket {b}: {', '.join(members)} -> one sampler call")
-    per_rig = apps.transfer(animator, rigs, prompt, frames=frames, seed=args.seed,
-                            samples=args.samples, steps=args.steps, cfg=args.cfg)
-    sampling_times(animator, timings)
+    if converted:
+        from unimate_jax.inference.request import Request
+
+        reqs = [Request(rig, prompt, args.seed, k, frames) for rig in rigs
+                for k in range(args.samples)]
+        clips = animator.generate(reqs, steps=args.steps, cfg=args.cfg, batch_size=len(reqs))
+        per_rig = [clips[i * args.samples:(i + 1) * args.samples] for i in range(len(rigs))]
+        for key in ("text", "sample", "decode"):
+            timings[key] = animator.timings.get(key, 0.0)
+    else:
+        per_rig = apps.transfer(animator, rigs, prompt, frames=frames, seed=args.seed,
+                                samples=args.samples, steps=args.steps, cfg=args.cfg)
+        sampling_times(animator, timings)
     print_foot_lock(animator.last_foot_lock, [p.name for files in paths for p in files],
                     [s.name for s in srcs for _ in range(args.samples)])
     out.mkdir(parents=True, exist_ok=True)
@@ -403,4 +428,65 @@ def transfer_main(argv=None) -> int:
             print(f"wrote {path}")
     if preview is not None:
         print(f"wrote {preview}")
+    return 0
+
+
+# ------------------------------------------------- in-betweening / editing with a converted model
+def _held_converted(args, prompts, paths, previews, mode: str, at=None) -> int:
+    """`unimate inbetween` / `edit` with a converted released model: the official
+    replacement-style Euler (`official.animator.OfficialAnimator.generate_held`) over the
+    model's 60-frame window. inbetween: the source's 60-frame window from the first --at frame,
+    whole frames held at a_i - a_0; edit: every joint but the chosen ones held on all frames."""
+    from unimate_jax.official.rig import frame_step   # (imports JAX: only on this path)
+
+    check_official_args(args)
+    timings = {}
+    t0 = time.perf_counter()
+    src, asset, source_file = _load(args.asset)
+    _bvh_note(paths[0], src)
+    if mode == "inbetween":
+        span = [a - at[0] for a in at]
+        if span[-1] >= 60:
+            raise CommandError(f"--at {args.at}: the held frames span {span[-1] + 1} frames; the "
+                               "released models generate 60 (0..59)")
+        motion = (None if args.source == REST
+                  else load_source_motion(args.source, asset, args.clip, "--from"))
+        start, what = at[0], args.source
+    else:
+        motion = load_source_motion(args.motion, asset, args.clip, "--motion")
+        chosen = set(joint_groups.resolve_joints(asset.skeleton, args.joints))
+        start, what = args.start, args.motion
+    if motion is not None:
+        _, stride = frame_step(motion.fps)
+        feats = (motion.num_frames + stride - 1) // stride - 1   # feature frames at the model rate
+        if start + 60 > feats:
+            raise CommandError(f"{what}: the released models hold a 60-frame window; frames "
+                               f"{start}..{start + 59} need {start + 61} poses, it has "
+                               f"{motion.num_frames}")
+    fps = asset.animations[0].fps if asset.animations else 30.0
+    timings["load"] = time.perf_counter() - t0
+    animator, timings["imports"], timings["checkpoint"] = load_official(
+        args, [(asset.skeleton, fps, src)])
+    t1 = time.perf_counter()
+    prepared = animator.prepare(asset)
+    if motion is None:
+        known = animator.known_features(prepared, animator.rest_motion(prepared), 0)
+    else:
+        known = animator.known_features(prepared, motion, start)
+    if mode == "inbetween":
+        mask = animator.frame_mask(span)
+        print(f"in-between: frames {list(at)} of {what} held at {span} of 60 frames "
+              f"(converted {animator.model.family})")
+    else:
+        keep = [j for j in range(asset.skeleton.num_joints) if j not in chosen]
+        mask = animator.joint_mask(prepared, keep)
+        print(f"editing {len(chosen)} of {asset.skeleton.num_joints} joints ({args.joints}); "
+              f"frames {start}..{start + 59} (converted {animator.model.family})")
+    timings["rig"] = time.perf_counter() - t1
+    clips = animator.generate_held(prepared, prompts, known, mask, seed=args.seed,
+                                   samples=args.samples, steps=args.steps, cfg=args.cfg)
+    for key in ("text", "sample", "decode"):
+        timings[key] = animator.timings.get(key, 0.0)
+    titles = [pr for pr in prompts for _ in range(args.samples)]
+    _write(paths, clips, asset, source_file, previews, titles, timings, t0)
     return 0

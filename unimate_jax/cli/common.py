@@ -99,6 +99,7 @@ def common_args(p: argparse.ArgumentParser) -> None:
                         "least-squares path of the position and velocity channels; position: the "
                         "position channel, jittery on generated clips; velocity: the integrated "
                         "velocities, which drift; hybrid: x/z integrated, y from the positions)")
+    official_args(p)
 
 
 def enable_compilation_cache(config=None, min_compile_time_s: float | None = None) -> str:
@@ -167,3 +168,102 @@ def print_times(timings: dict, t0: float) -> None:
     """`time: stage s, ...; total s` since `t0` (perf_counter)."""
     total = time.perf_counter() - t0
     print("time: " + ", ".join(f"{k} {v:.2f} s" for k, v in timings.items()) + f"; total {total:.2f} s")
+
+
+# --------------------------------------------------------------- converted released checkpoints
+# `--checkpoint MODEL.npz` of `unimate convert` runs through `official.animator.OfficialAnimator`
+# instead of our `Animator`; these options only apply to such a file.
+TEXT_ENCODER_ENV = "UNIMATE_TEXT_ENCODER"
+
+
+def official_args(p: argparse.ArgumentParser) -> None:
+    """--text-encoder, --normalization, --solver, --face (converted released models only)."""
+    g = p.add_argument_group("converted released models (--checkpoint of `unimate convert`)")
+    g.add_argument("--text-encoder", help="local google/flan-t5-base folder (as `hf download` "
+                                          f"writes it); default ${TEXT_ENCODER_ENV}")
+    g.add_argument("--normalization", choices=("objaverse", "mixamo", "truebones"),
+                   help="which of the model's statistics normalise the rig (default objaverse, "
+                        "or the model's only set: mixamo for the mixamo family)")
+    g.add_argument("--solver", choices=("euler", "dopri5"), default="euler",
+                   help="flow ODE solver: the 50-point Euler grid (default) or the official "
+                        "adaptive dopri5 (atol 1e-6, rtol 1e-3)")
+    g.add_argument("--face", help="RIGHT,LEFT: the joint names of the facing pair (overrides the "
+                                  "rule on the joint names)")
+
+
+def is_converted(checkpoint) -> bool:
+    """Whether --checkpoint is a converted released model (read with numpy, before JAX)."""
+    if checkpoint is None:
+        return False
+    path = pathlib.Path(checkpoint).expanduser()
+    if not path.is_file() or path.suffix.lower() != ".npz":
+        return False
+    import json
+
+    import numpy as np
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            if "meta" not in z.files:
+                return False
+            meta = json.loads(bytes(z["meta"]).decode())
+    except (OSError, ValueError, UnicodeDecodeError, EOFError):
+        return False
+    return isinstance(meta, dict) and str(meta.get("format", "")).startswith("unimate-official-model/")
+
+
+def face_pair(args):
+    """--face RIGHT,LEFT -> (right, left) or None."""
+    if not getattr(args, "face", None):
+        return None
+    parts = [t.strip() for t in args.face.split(",")]
+    if len(parts) != 2 or not all(parts):
+        raise CommandError(f"--face {args.face!r}: expected RIGHT,LEFT (two joint names)")
+    return tuple(parts)
+
+
+def check_official_args(args, *, keyframes: bool = False) -> None:
+    """Options of our own sampler that a converted model does not take: refused up front."""
+    for flag, value in (("--foot-lock", getattr(args, "foot_lock", False)),
+                        ("--root-trajectory", getattr(args, "root_trajectory", None)),
+                        ("--precision", getattr(args, "precision", None) == "bfloat16"
+                         and "bfloat16")):
+        if value:
+            raise CommandError(f"{flag} is not supported for converted models yet")
+    if getattr(args, "frames", None) not in (None, 60):
+        raise CommandError(f"--frames {args.frames}: the released models generate 60 frames")
+    if keyframes:
+        raise CommandError("keyframes, in-betweening, editing and expansion are not supported for "
+                           "converted models yet")
+    from unimate_jax.official.text import resolve
+
+    resolve(getattr(args, "text_encoder", None))   # names what is missing before any work
+
+
+def load_official(args, skeletons=()):
+    """(OfficialAnimator of --checkpoint, seconds of the imports, seconds of loading).
+
+    skeletons: (skeleton, fps[, label]) checked against the model's capacity, facing and
+    normalization before the text encoder loads."""
+    t0 = time.perf_counter()
+    import jax  # noqa: F401
+
+    from unimate_jax import official
+    from unimate_jax.official.animator import OfficialAnimator, check_rig
+    from unimate_jax.official.condition import model_limits
+    from unimate_jax.official.text import FlanT5
+
+    t1 = time.perf_counter()
+    model = official.load(pathlib.Path(args.checkpoint).expanduser())
+    face = face_pair(args)
+    from unimate_jax.official.rig import OfficialRigError
+    for skeleton, fps, *label in skeletons:
+        try:
+            check_rig(model, skeleton, fps, args.normalization, face)
+        except OfficialRigError as e:
+            raise CommandError(f"{label[0]}: {e}" if label else str(e)) from None
+    enable_compilation_cache(None, min_compile_time_s=0.2)
+    _, _, width = model_limits(model)
+    text = FlanT5.load(getattr(args, "text_encoder", None), width=width)
+    animator = OfficialAnimator(model, text, normalization=args.normalization, solver=args.solver,
+                                face=face, source=str(args.checkpoint))
+    return animator, t1 - t0, time.perf_counter() - t1

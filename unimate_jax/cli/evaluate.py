@@ -12,7 +12,7 @@ import argparse
 import json
 import pathlib
 
-from unimate_jax.cli.common import CommandError, enable_compilation_cache, positive
+from unimate_jax.cli.common import CommandError, enable_compilation_cache, is_converted, positive
 from unimate_jax.eval import protocol
 from unimate_jax.fileio import atomic_write_text
 
@@ -57,6 +57,11 @@ def main(argv=None) -> int:
     checkpoint = None if args.checkpoint == "default" else pathlib.Path(args.checkpoint)
     if checkpoint is not None and not checkpoint.exists():
         raise EvaluateError(f"checkpoint not found: {checkpoint}")
+    if checkpoint is not None and is_converted(checkpoint):
+        # The split's generation goes through our Animator (eval.protocol); converted models
+        # run `unimate sample` on the split's pairs instead (see docs/released.md).
+        raise EvaluateError(f"{checkpoint}: evaluating a converted released model is not "
+                            "supported yet (run `unimate sample --checkpoint` on the split's pairs)")
     if args.text_model and not pathlib.Path(args.text_model).is_file():
         raise EvaluateError(f"--text-model not found: {args.text_model}")
     if args.data_dir and not pathlib.Path(args.data_dir).is_dir():

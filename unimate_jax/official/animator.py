@@ -1,0 +1,326 @@
+"""A converted released model wherever our `Animator` is used (animate, sample, transfer).
+
+    animator = OfficialAnimator(official.load(path), FlanT5.load(dir, width=768),
+                                normalization="objaverse", solver="euler")
+    rig = animator.prepare(asset)                  # canonical rig + joint-axis conditioning
+    clips = animator.animate(rig, prompts, seed=0, samples=1)   # -> [Animation] on the asset
+
+Path: rig -> `official.condition`'s entries (joint names embedded once per rig) -> one batched
+`official.sample` per chunk (every rig of a model is padded to its slot count, so one compiled
+sampler serves them all) -> `official.to_animation` in the asset's frame, units and joint order.
+The released models generate 60 feature frames at the rig's model rate (30 fps for 30/60/120 fps
+sources); the flow starts from seeded Gaussian noise in (slots, 12, 60).
+
+The duck-typed part of `inference.Animator` that `inference.batch.sample_pairs` uses is kept:
+`check_frames`, `prepare` (a rig with `.bucket`), `generate(requests, ...)`, `last_foot_lock`.
+"""
+from __future__ import annotations
+
+import dataclasses
+import functools
+import json
+import time
+from typing import Sequence
+
+import numpy as np
+
+from unimate_jax.errors import UnimateError
+from unimate_jax.official.condition import caption, load_asset, model_limits, rig_conditioning
+from unimate_jax.official.representation import WINDOW, to_animation
+from unimate_jax.official.rig import OfficialRigError, Rig, build_rig
+
+NORMALIZATIONS = ("objaverse", "mixamo", "truebones")
+DEFAULT_CFG = 3.0      # the official sampler's guidance scale
+DEFAULT_STEPS = 50     # the official time grid: linspace(0, 1, 50)
+
+
+class OfficialAnimateError(UnimateError, ValueError):
+    """A request a converted model cannot serve (frame count, unsupported option)."""
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class PreparedRig:
+    """A rig ready for sampling: the official `Rig`, its joint-axis cond (batch of one, padded
+    to `bucket` = the model's slots) and the asset it came from."""
+
+    rig: Rig
+    cond: dict
+    bucket: int
+    asset: object = None
+
+    @property
+    def skeleton(self):
+        return self.rig.skeleton
+
+    @property
+    def num_joints(self) -> int:
+        return self.rig.num_joints
+
+
+def default_normalization(model) -> str:
+    """objaverse where the model has those statistics, else the only set it has (the released
+    mixamo family ships mixamo statistics alone)."""
+    stats = getattr(model, "stats", None) or {}
+    if "objaverse" in stats or len(stats) != 1:
+        return "objaverse"
+    return next(iter(stats))
+
+
+def check_rig(model, skeleton, fps: float = 30.0, normalization: str | None = None,
+              face=None) -> Rig:
+    """The canonical rig, or one `OfficialRigError` (joint count outside 5..slots, no facing
+    pair, unknown normalization): numpy only, so the CLI calls it before loading the encoder."""
+    slots, _, _ = model_limits(model)
+    return build_rig(skeleton, fps, getattr(model, "stats", None) or {},
+                     normalization or default_normalization(model), slots, face=face)
+
+
+def _stack(conds: Sequence[dict]) -> dict:
+    """Batch-of-one conds -> one batch; caption token rows padded to the longest (mask False)."""
+    out = {}
+    longest = max(c["caption_tokens"].shape[1] for c in conds)
+    for key in conds[0]:
+        parts = [c[key] for c in conds]
+        if key in ("caption_tokens", "caption_mask"):
+            parts = [np.pad(p, [(0, 0), (0, longest - p.shape[1])] + [(0, 0)] * (p.ndim - 2))
+                     for p in parts]
+        out[key] = np.concatenate(parts, axis=0)
+    return out
+
+
+class OfficialAnimator:
+    """Prompts on rigs -> `Animation`s with a converted released model (see the module doc)."""
+
+    def __init__(self, model, text, *, normalization: str | None = None, solver: str = "euler",
+                 face=None, source: str = ""):
+        normalization = normalization or default_normalization(model)
+        if normalization not in NORMALIZATIONS:
+            raise OfficialRigError(f"unknown normalization {normalization!r}; choose from "
+                                   f"{', '.join(NORMALIZATIONS)}")
+        self.model = model
+        self.text = text
+        self.normalization = normalization
+        self.solver = solver
+        self.face = face
+        self.source = source
+        self.slots, self.max_depth, self.width = model_limits(model)
+        mc = model.config.model
+        self.cross_attention = mc.get("text_conditioning", "") == "cross_attention"
+        self.last_foot_lock: list = []
+        self.timings: dict = {}
+
+    # -------------------------------------------------------------- what sample_pairs uses
+    def check_frames(self, frames) -> int:
+        """The released models generate exactly 60 feature frames."""
+        if frames is not None and int(frames) != WINDOW:
+            raise OfficialAnimateError(f"frames={frames}: the released models generate {WINDOW} "
+                                       "frames (at the rig's model rate, 30 fps for 30/60 fps)")
+        return WINDOW
+
+    def prepare(self, asset, face=None) -> PreparedRig:
+        """`asset` (`io.RiggedAsset`, `Animation`, or a path) -> `PreparedRig` (names embedded)."""
+        t0 = time.perf_counter()
+        if hasattr(asset, "skeleton") and hasattr(asset, "animations"):
+            skeleton = asset.skeleton
+            fps = asset.animations[0].fps if asset.animations else 30.0
+        else:
+            skeleton, fps = load_asset(asset)
+        rig = check_rig(self.model, skeleton, fps, self.normalization,
+                        face if face is not None else self.face)
+        names = np.asarray(self.text.embed(list(rig.clean_names)), np.float32)
+        if names.shape != (rig.num_joints, self.width):
+            raise OfficialRigError(f"the text encoder gives {names.shape[-1]}-wide embeddings; "
+                                   f"the model takes {self.width}")
+        from unimate_jax.official.forward import COND_KEYS
+
+        # Only what the denoiser reads: the rest (parents, stats rows) is per-rig, not batched.
+        cond = {k: v for k, v in rig_conditioning(rig, self.slots, names).items() if k in COND_KEYS}
+        self.timings["rig_text"] = time.perf_counter() - t0
+        return PreparedRig(rig=rig, cond=cond, bucket=self.slots, asset=asset)
+
+    def _caption(self, prompt: str) -> dict:
+        tokens = self.text.embed_tokens if self.cross_attention else None
+        return caption(prompt, self.text.embed, tokens, self.width)
+
+    def generate(self, requests, steps: int | None = None, cfg: float | None = None,
+                 batch_size: int = 16) -> list:
+        """One `Animation` per `inference.Request` (rig a `PreparedRig`, prompt, seed, sample).
+
+        Noise: standard normal (slots, 12, 60) from numpy's generator seeded (seed, sample).
+        Known values (keyframes, editing) are refused: see `check_request`."""
+        from unimate_jax.official.sample import sample
+
+        self.timings = {"text": 0.0, "sample": 0.0, "decode": 0.0, "compile": 0.0}
+        self.last_foot_lock = []
+        steps = DEFAULT_STEPS if steps is None else int(steps)
+        cfg = DEFAULT_CFG if cfg is None else float(cfg)
+        out = []
+        for start in range(0, len(requests), batch_size):
+            part = list(requests[start:start + batch_size])
+            for r in part:
+                self.check_request(r)
+            t0 = time.perf_counter()
+            captions = {p: self._caption(p) for p in dict.fromkeys(r.prompt for r in part)}
+            conds = [{**r.rig.cond, **captions[r.prompt]} for r in part]
+            # Pad the chunk to batch_size (repeating the last request) so every chunk, the last
+            # one included, runs the same compiled sampler.
+            pad = batch_size - len(part) if len(requests) > batch_size else 0
+            conds += [conds[-1]] * pad
+            noise = np.stack([
+                np.random.default_rng([int(r.seed) & 0xFFFFFFFF, int(r.sample)])
+                .standard_normal((self.slots, 12, WINDOW)).astype(np.float32)
+                for r in part + [part[-1]] * pad])
+            t1 = time.perf_counter()
+            self.timings["text"] += t1 - t0
+            x = sample(self.model, _stack(conds), noise, cfg_scale=cfg, solver=self.solver,
+                       num_steps=steps)
+            t2 = time.perf_counter()
+            self.timings["sample"] += t2 - t1
+            for r, feats in zip(part, x):
+                out.append(to_animation(r.rig.rig, feats, name=r.prompt or "unimate"))
+            self.timings["decode"] += time.perf_counter() - t2
+        return out
+
+    @staticmethod
+    def check_request(request) -> None:
+        if getattr(request, "known", None) is not None:
+            raise OfficialAnimateError("keyframes, in-betweening, editing and expansion are not "
+                                       "supported for converted models yet")
+        if not isinstance(request.rig, PreparedRig):
+            raise OfficialAnimateError("the request's rig was not prepared by this animator")
+
+    # -------------------------------------------------------------- held values (replacement)
+    def known_features(self, prepared: PreparedRig, animation, start: int = 0) -> np.ndarray:
+        """(slots, 12, 60) normalised features of `animation` (on the rig's skeleton) from
+        feature frame `start`, as the official loader encodes them (zero padding slots)."""
+        from unimate_jax.official.representation import encode
+
+        norm, _ = encode(prepared.rig, animation, start)
+        out = np.zeros((self.slots, 12, WINDOW), np.float32)
+        out[:prepared.num_joints] = norm[0]
+        return out
+
+    def rest_motion(self, prepared: PreparedRig):
+        """The rig's rest pose held still for 61 poses (60 feature frames) at its model rate."""
+        from unimate_jax.animation import Animation
+
+        skel = prepared.skeleton
+        rot = np.zeros((WINDOW + 1, skel.num_joints, 4))
+        rot[..., 0] = 1.0
+        root = np.broadcast_to(skel.offsets[0], (WINDOW + 1, 3)).copy()
+        return Animation(skel, rot, root, float(prepared.rig.fps), name="rest")
+
+    def frame_mask(self, frames: Sequence[int]) -> np.ndarray:
+        """(slots, 12, 60) bool: the official in-betweening mask (whole frames held)."""
+        bad = [f for f in frames if not 0 <= f < WINDOW]
+        if bad:
+            raise OfficialAnimateError(f"held frame {bad[0]} is outside the released models' "
+                                       f"{WINDOW}-frame window (0..{WINDOW - 1})")
+        mask = np.zeros((self.slots, 12, WINDOW), bool)
+        mask[:, :, list(frames)] = True
+        return mask
+
+    def joint_mask(self, prepared: PreparedRig, keep_joints: Sequence[int]) -> np.ndarray:
+        """(slots, 12, 60) bool: the official editing mask (whole joint slots held);
+        keep_joints are skeleton indices (the asset's order)."""
+        keep = set(int(j) for j in keep_joints)
+        mask = np.zeros((self.slots, 12, WINDOW), bool)
+        for k, j in enumerate(prepared.rig.order):
+            if int(j) in keep:
+                mask[k] = True
+        return mask
+
+    def generate_held(self, prepared: PreparedRig, prompts, known: np.ndarray, mask: np.ndarray,
+                      *, seed: int = 0, samples: int = 1, steps: int | None = None,
+                      cfg: float | None = None) -> list:
+        """Clips holding `known` where `mask` (both (slots, 12, 60)): the official
+        replacement-style Euler (`num_steps` steps on linspace(0, 1, steps + 1); the held
+        entries are set to (1 - t) eps + t known at the start and after every step, with the
+        initial noise eps), `samples` per prompt, prompt-major."""
+        from unimate_jax.inference.request import Request
+
+        steps = DEFAULT_STEPS if steps is None else int(steps)
+        cfg = DEFAULT_CFG if cfg is None else float(cfg)
+        if steps < 1:
+            raise OfficialAnimateError(f"steps={steps}: at least one Euler step")
+        if not cfg >= 1.0:
+            raise OfficialAnimateError(f"cfg must be >= 1.0, got {cfg}")
+        if isinstance(prompts, str):
+            prompts = [prompts]
+        reqs = [Request(prepared, p, seed, k, WINDOW) for p in prompts for k in range(samples)]
+        self.timings = {"text": 0.0, "sample": 0.0, "decode": 0.0, "compile": 0.0}
+        self.last_foot_lock = []
+        t0 = time.perf_counter()
+        captions = {p: self._caption(p) for p in dict.fromkeys(prompts)}
+        cond = _stack([{**prepared.cond, **captions[r.prompt]} for r in reqs])
+        noise = np.stack([np.random.default_rng([int(r.seed) & 0xFFFFFFFF, int(r.sample)])
+                          .standard_normal((self.slots, 12, WINDOW)).astype(np.float32)
+                          for r in reqs])
+        t1 = time.perf_counter()
+        self.timings["text"] = t1 - t0
+        x = replacement_sample(self.model, cond, noise, np.broadcast_to(known, noise.shape),
+                               np.broadcast_to(mask, noise.shape), cfg_scale=cfg, num_steps=steps)
+        t2 = time.perf_counter()
+        self.timings["sample"] = t2 - t1
+        out = [to_animation(prepared.rig, feats, name=r.prompt or "unimate")
+               for r, feats in zip(reqs, x)]
+        self.timings["decode"] = time.perf_counter() - t2
+        return out
+
+    def animate(self, rig: PreparedRig, prompts, *, frames=None, seed: int = 0,
+                steps: int | None = None, cfg: float | None = None, samples: int = 1) -> list:
+        """`samples` clips per prompt (prompt-major), as `Animator.animate`."""
+        from unimate_jax.inference.request import Request
+
+        frames = self.check_frames(frames)
+        if isinstance(prompts, str):
+            prompts = [prompts]
+        reqs = [Request(rig, p, seed, s, frames) for p in prompts for s in range(samples)]
+        return self.generate(reqs, steps=steps, cfg=cfg, batch_size=max(1, len(reqs)))
+
+
+@functools.lru_cache(maxsize=8)
+def _replacement_sampler(cfg_json: str, num_steps: int, guided: bool):
+    import jax
+    import jax.numpy as jnp
+    import ml_collections
+
+    from unimate_jax.inference.model_file import fix_tuples
+    from unimate_jax.official.sample import _velocity_fn, time_grid
+
+    mc = ml_collections.ConfigDict(json.loads(cfg_json))
+    fix_tuples(mc)
+    ts = jnp.asarray(time_grid(num_steps + 1))   # torch.linspace(t0=0, t1=1, num_steps + 1)
+
+    def run(params, cond, eps, known, mask, cfg_scale):
+        v = _velocity_fn(params, mc, cond, guided, cfg_scale)
+
+        def pin(x, t):
+            return jnp.where(mask, (1.0 - t) * eps + t * known, x)
+
+        def step(x, k):
+            t0, t1 = ts[k], ts[k + 1]
+            return pin(x + (t1 - t0) * v(t0, x), t1), None
+
+        x, _ = jax.lax.scan(step, pin(eps, ts[0]), jnp.arange(num_steps))
+        return x
+
+    return jax.jit(run)
+
+
+def replacement_sample(model, cond: dict, noise, known, mask, cfg_scale: float = DEFAULT_CFG,
+                       num_steps: int = DEFAULT_STEPS) -> np.ndarray:
+    """(B, J, 12, T): fixed-step Euler from `noise` with the `mask`ed entries pinned to the
+    linear path toward `known` (all (B, J, 12, T)); CFG as `official.sample` (one 2B forward,
+    unconditional at cfg_scale 1)."""
+    import jax.numpy as jnp
+
+    from unimate_jax.official.sample import _cond_arrays
+
+    mc = model.config.model
+    fn = _replacement_sampler(json.dumps(mc.to_dict(), sort_keys=True, default=list),
+                              int(num_steps), cfg_scale > 1.0)
+    x = fn(model.params, _cond_arrays(cond), jnp.asarray(np.asarray(noise, np.float32)),
+           jnp.asarray(np.asarray(known, np.float32)), jnp.asarray(np.asarray(mask, bool)),
+           jnp.float32(cfg_scale))
+    return np.asarray(x)
