@@ -306,3 +306,22 @@ def test_held_window_must_fit_the_60_frames(workspace, tmp_path, capsys):
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and match in err[0], err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_dopri5_solver_runs_the_official_adaptive_sampler(workspace, tmp_path):
+    out = tmp_path / "dopri5.bvh"
+    assert _animate(workspace, "mixamo_f60", workspace["rig7"], out, "--solver", "dopri5") == 0
+    _check_clip(workspace["rig7"], out)
+    euler = tmp_path / "euler.bvh"
+    assert _animate(workspace, "mixamo_f60", workspace["rig7"], euler) == 0
+    # same noise, another integrator (8 Euler steps against adaptive steps): another clip
+    a, b = (io.load(p).animations[0].rotations for p in (out, euler))
+    assert np.abs(a - b).max() > 1e-4
+
+
+def test_evaluate_refuses_a_converted_model(workspace, tmp_path, capsys):
+    rc = cli.main(["evaluate", "--config", "zoo_heldout", "--checkpoint",
+                   str(workspace["models"]["mixamo_f60"]), "--out", str(tmp_path / "ev")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "converted released model is not supported" in err[0]
+    assert not (tmp_path / "ev").exists()
