@@ -325,3 +325,34 @@ def test_evaluate_refuses_a_converted_model(workspace, tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and "converted released model is not supported" in err[0]
     assert not (tmp_path / "ev").exists()
+
+
+def test_glb_in_glb_out_keeps_mesh_and_skin(workspace, tmp_path):
+    """A skinned GLB (one triangle per joint) -> the same GLB with one more animation."""
+    from unimate_jax.io import RiggedAsset, save_gltf
+    from unimate_jax.kinematics import forward_kinematics
+
+    src = io.load(workspace["rig7"])
+    skel = src.skeleton
+    j = skel.num_joints
+    rest = forward_kinematics(skel.parents, np.tile([1.0, 0, 0, 0], (j, 1)), skel.offsets)[1]
+    verts = np.concatenate([rest + d for d in ([0.02, 0, 0], [0, 0.02, 0], [0, 0, 0.02])])
+    faces = np.stack([np.arange(j), np.arange(j) + j, np.arange(j) + 2 * j], axis=1)
+    joints = np.zeros((3 * j, 4), np.int64)
+    joints[:, 0] = np.tile(np.arange(j), 3)
+    weights = np.zeros((3 * j, 4))
+    weights[:, 0] = 1.0
+    glb = tmp_path / "rig.glb"
+    save_gltf(glb, RiggedAsset(skel, verts, faces, joints, weights, [src.animations[0]], name="rig"),
+              src.animations[0])
+    out = tmp_path / "out.glb"
+    assert _animate(workspace, "mixamo_f60", glb, out) == 0
+    before, after = io.load(glb), io.load(out)
+    assert list(after.skeleton.names) == list(before.skeleton.names)
+    np.testing.assert_allclose(after.vertices, before.vertices, atol=1e-6)
+    np.testing.assert_array_equal(after.faces, before.faces)
+    np.testing.assert_array_equal(after.joints, before.joints)
+    assert len(after.animations) == len(before.animations) + 1
+    anim = after.animations[-1]
+    assert anim.num_frames == 60 and np.isfinite(anim.rotations).all()
+    assert np.ptp(anim.rotations, axis=0).max() > 1e-3
