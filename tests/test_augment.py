@@ -40,7 +40,7 @@ def posed():
 
 
 def _by_name(p: aug.Posed):
-    pos = aug.world_positions(p.skeleton, p.rotations, p.root_positions)
+    pos = aug.positions_from_rotations(p.skeleton, p.rotations, p.root_positions)
     return {n: pos[:, i] for i, n in enumerate(p.skeleton.names)}, pos
 
 

@@ -121,11 +121,12 @@ def test_model_info_bad_config_is_one_line(tmp_path):
 
 
 def test_bad_curation_variant_is_one_line(tmp_path):
-    """configs/curation.py raises ValueError on an unknown variant: one line, no traceback."""
+    """An unknown curation variant: one line naming the spec, the bad token and the valid ones."""
     rc, lines, _ = _main_one_line(["preprocess", ASSET, "--out", tmp_path / "out",
                                    "--config", ROOT / "configs/curation.py:stric"])
     assert rc == 2 and len(lines) == 1, lines
-    assert lines[0].startswith("error: config ") and "unknown curation variant 'stric'" in lines[0]
+    assert lines[0] == (f"error: config {ROOT / 'configs/curation.py'}:stric: unknown curation variant 'stric'; "
+                        "valid: lenient, no_filter, strict")
     assert not (tmp_path / "out").exists()
 
 

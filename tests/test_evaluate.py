@@ -75,6 +75,23 @@ def test_evaluate_resumes_and_refuses_a_different_setup(tiny_eval, tiny_model, c
     assert rc == 2 and err.startswith("error: ") and "another evaluation" in err and err.count("\n") == 1
 
 
+def test_a_resumed_evaluation_never_imports_jax(tiny_eval, tiny_model, tmp_path):
+    """Every clip exists: scoring is numpy/scipy, so the process never imports JAX (nor Flax)."""
+    import subprocess
+    import sys
+
+    _, _, out = tiny_eval
+    code = ("import sys; from unimate_jax import cli; "
+            f"rc = cli.main(['evaluate', '--config', 'zoo_heldout:tiny', '--checkpoint', {str(tiny_model)!r}, "
+            f"'--out', {str(out)!r}, '--samples', '2', '--steps', '2', '--json', {str(tmp_path / 'r.json')!r}]); "
+            "print('RC', rc, 'jax' in sys.modules, 'flax' in sys.modules)")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert "8 already done, 0 to sample" in proc.stdout
+    assert proc.stdout.strip().splitlines()[-1] == "RC 0 False False"
+    assert json.loads((tmp_path / "r.json").read_text())["clips"] == 8
+
+
 @pytest.mark.parametrize("case", ["checkpoint", "split", "truebones", "truebones_partial", "variant"])
 def test_bad_input_is_one_error_line(case, tmp_path, capsys, monkeypatch, tiny_model):
     monkeypatch.delenv("UNIMATE_TRUEBONES_DIR", raising=False)

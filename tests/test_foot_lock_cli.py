@@ -3,12 +3,13 @@ generating command (tiny random model; mechanics, not quality)."""
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
 
 from conftest import CHICKEN_BVH, DEMO_GLB
-from unimate_jax import io, kinematics, motion
+from unimate_jax import contact, io, kinematics, motion, names
 from unimate_jax.cli import main
 from unimate_jax.inference.decode import decode_clip
 from unimate_jax.inference.request import Request
@@ -38,6 +39,11 @@ def _decode(animator, clip, lock: bool, known_mask=None):
     req = Request(rig, "walks", 0, 0, clip.num_frames, known, known_mask)
     return decode_clip(x, req, animator.stats, root_trajectory=animator.root_trajectory,
                        ground_clamp=animator.ground_clamp, foot_lock=lock)
+
+
+def _named_feet(clip):
+    """The contact joints the standardised names alone give (the chicken: its 8 toe ends)."""
+    return contact.contact_joints(names.standardize(clip.skeleton.names), clip.skeleton.parents)
 
 
 def _bone_lengths(clip):
@@ -103,7 +109,9 @@ def test_generate_records_a_report_per_clip(locking):
     clips = locking.animate(CHICKEN_BVH, ["walks forward", "jumps"], steps=2)
     assert len(locking.last_foot_lock) == 2 and "foot_lock" in locking.timings
     for clip, report in zip(clips, locking.last_foot_lock):
-        assert len(report.contact_joints) == 8 and report.after.near_ground == report.before.near_ground
+        # the chicken's eight toe ends (named feet) are always contacts; finding feet by topology
+        # and motion may add a joint that the random model's clip plants (a wing tip)
+        assert set(_named_feet(clip)) <= set(report.contact_joints) and len(_named_feet(clip)) == 8
         assert not report.after.skate > report.before.skate
         np.testing.assert_allclose(_bone_lengths(clip), np.broadcast_to(
             clip.skeleton.bone_lengths[1:], (clip.num_frames, clip.num_joints - 1)), atol=1e-9 * 50)
@@ -137,6 +145,13 @@ def _lines(stdout, prefix="foot lock "):
     return [line for line in stdout.splitlines() if line.startswith(prefix)]
 
 
+def _contacts(line: str) -> int:
+    """N of a report line `foot lock NAME: N contact joints, ...`."""
+    found = re.search(r": (\d+) contact joints", line)
+    assert found, line
+    return int(found.group(1))
+
+
 def _common(tiny_model):
     return ("--checkpoint", tiny_model, "--steps", 2, "--foot-lock")
 
@@ -149,12 +164,13 @@ def test_animate_foot_lock_chain_and_keyframes(capsys, tiny_model, tmp_path, sna
     assert rc == 0, err
     lines = _lines(stdout)
     assert [l.split(":")[0] for l in lines] == ["foot lock chain_0.bvh", "foot lock chain_1.bvh"]
-    assert all("8 contact joints" in l for l in lines) and "foot lock " in stdout.split("time: ")[1]
+    assert all(_contacts(l) >= 8 for l in lines) and "foot lock " in stdout.split("time: ")[1]
     out = tmp_path / "keys.glb"
     rc, stdout, err = run(capsys, "animate", "--asset", DEMO_GLB, "--prompt", "jumps", "--out", out,
                           "--frames", 8, "--keyframes-from", "rest", "--at", "0,7", *_common(tiny_model))
     assert rc == 0, err
-    assert len(_lines(stdout)) == 1 and "2 contact joints" in stdout
+    # the names give the two feet that say "foot"; topology and motion may find the other two
+    assert len(_lines(stdout)) == 1 and _contacts(_lines(stdout)[0]) >= 2
     asset = io.load_gltf(out)
     pos, rest = kinematics.world_positions(asset.animations[-1]), asset.skeleton.rest_positions
     np.testing.assert_allclose(pos[[0, 7]], np.stack([rest, rest]), atol=1e-4 * asset.skeleton.diameter())
@@ -173,7 +189,8 @@ def test_sample_foot_lock(capsys, tiny_model, tmp_path, snake_bvh):
         {"asset": str(snake_bvh), "prompt": "slithers", "frames": 8}]))
     rc, stdout, err = run(capsys, "sample", "--pairs", pairs, "--out", tmp_path / "s", *_common(tiny_model))
     assert rc == 0, err
-    assert len(_lines(stdout)) == 1 and "00000_Chicken_Walk.bvh: 8 contact joints" in stdout
+    assert len(_lines(stdout)) == 1 and _lines(stdout)[0].startswith("foot lock 00000_Chicken_Walk.bvh: ")
+    assert _contacts(_lines(stdout)[0]) >= 8
     assert "foot lock: 1 clips with contact joints" in stdout and "note: --foot-lock snake.bvh" in err
 
 

@@ -145,3 +145,21 @@ def test_scores_top_k_r_precision_and_unmapped_prompts():
     assert out["clips"] == 2 and out["unmapped"] == 1 and out["candidates"] == ["jump", "walk"]
     none = tc.score_prompts(judge, feats[:1], ["A crab eats."])
     assert none["clips"] == 0 and np.isnan(none["top1"])
+
+
+def test_train_judge_command_writes_a_judge_that_loads(tmp_path, capsys):
+    """`unimate train-judge` (a small run): the file it writes loads, and its report is measured."""
+    import json
+
+    from unimate_jax import cli
+
+    out = tmp_path / "judge.npz"
+    assert cli.main(["train-judge", "--out", str(out), "--clips-per-motion", "3"]) == 0
+    stdout = capsys.readouterr().out
+    assert stdout.rstrip().endswith(f"wrote {out}")
+    report = json.loads(stdout[: stdout.rindex("wrote ")])
+    judge = tc.ActionClassifier.load(out)
+    assert judge.actions == tc.ACTIONS and judge.meta["report"] == report
+    assert report["top1"] > report["chance"] + 0.3 and report["shuffled_top1"] < report["top1"]
+    assert cli.main(["train-judge", "--out", str(tmp_path / "j.npz"), "--clips-per-motion", "x"]) == 2
+    assert not (tmp_path / "j.npz").exists()

@@ -122,6 +122,8 @@ def load_config(spec: str):
         raise ConfigError(f"config {path} defines no get_config(arg)")
     try:
         return module.get_config(variant)
+    except ConfigError as e:  # an unknown variant: one line that also names the spec it came from
+        raise ConfigError(f"config {spec}: {e}") from None
     except UnimateError:
         raise
     except Exception as e:  # user code: a bad variant (configs/curation.py raises ValueError) is

@@ -74,7 +74,7 @@ def edit(animator, asset, motion, joints, prompts, *, start: int = 0, frames=Non
     """The source motion with `joints` resampled under `prompts`.
 
     Args:
-      animator: an `animate.Animator`.
+      animator: an `inference.Animator`.
       asset: the rig (path, `io.RiggedAsset`, `Skeleton` or a prepared `Rig`).
       motion: a motion of the same rig (path, `io.RiggedAsset` or `Animation`).
       joints: what to resample: "upper_body", "left_arm,tail", "mixamorig:LeftArm+", a list of

@@ -46,7 +46,7 @@ def chain(animator, asset, prompts, *, frames: int | None = None, overlap: int |
     """One long clip per sample from a chain of prompts (module docstring).
 
     Args:
-      animator: an `animate.Animator`.
+      animator: an `inference.Animator`.
       asset: the rig (path, `io.RiggedAsset`, `Skeleton` or a prepared `Rig`).
       prompts: the segments' prompts, in order (at least one).
       frames: frames per segment (default the model's).

@@ -117,7 +117,7 @@ def keyframes(animator, asset, prompts, source, at, *, to=None, frames=None, see
     """Clips under `prompts` that hold the poses of `source` at the frames `at`.
 
     Args:
-      animator: an `animate.Animator`.
+      animator: an `inference.Animator`.
       asset: the rig (path, `io.RiggedAsset`, `Skeleton` or a prepared `Rig`).
       prompts: a prompt or a list of prompts.
       source: a motion of the same rig (path, `io.RiggedAsset`, `Animation`; joints matched by

@@ -42,7 +42,7 @@ def transfer(animator, assets: Sequence, prompt: str, *, frames: int | None = No
     """`samples` clips of every rig under one prompt, batched by joint bucket.
 
     Args:
-      animator: an `animate.Animator`.
+      animator: an `inference.Animator`.
       assets: rigs (paths, `io.RiggedAsset`s, `Skeleton`s or prepared `Rig`s).
       prompt: the motion in words (e.g. `caption_of(source_motion)`).
       frames, seed, steps, cfg: as `Animator.animate`; sample k of every rig uses noise (seed, k).

@@ -30,6 +30,7 @@ COMMANDS = {
     "zoo": ("unimate_jax.cli.zoo:main", "generate the procedural skeleton zoo (BVH + captions)"),
     "preprocess": ("unimate_jax.cli.preprocess:main", "curate BVH/glTF sources into training shards (Alg. 1)"),
     "train": ("unimate_jax.cli.train:main", "train TADiT from a config (resumes automatically)"),
+    "train-judge": ("unimate_jax.cli.train_judge:main", "train the zoo action classifier that scores text consistency (`evaluate`'s judge)"),
 }
 
 

@@ -258,13 +258,13 @@ def perturb_bone_lengths(posed: Posed, rng: np.random.Generator, low: float = 0.
     new = Skeleton(skel.parents, skel.offsets * scale[:, None], skel.names, ends)
     root = posed.root_positions
     if keep_ground and skel.num_joints > 1:
-        before = world_positions(skel, posed.rotations, root)
-        after = world_positions(new, posed.rotations, root)
+        before = positions_from_rotations(skel, posed.rotations, root)
+        after = positions_from_rotations(new, posed.rotations, root)
         root = root + np.array([0.0, before[..., 1].min() - after[..., 1].min(), 0.0])
     return posed._replace(skeleton=new, root_positions=root)
 
 
-def world_positions(skel: Skeleton, local_rotations: np.ndarray, root: np.ndarray) -> np.ndarray:
+def positions_from_rotations(skel: Skeleton, local_rotations: np.ndarray, root: np.ndarray) -> np.ndarray:
     """(T, J, 3) FK positions of local rotations (T, J, 4) and a root trajectory (T, 3)."""
     translations = np.broadcast_to(skel.offsets, local_rotations.shape[:-1] + (3,)).copy()
     translations[:, 0] = root

@@ -3,7 +3,7 @@
 `eval.splits` (rigs and prompts), `eval.generate` (clips through `inference.batch`),
 `eval.score` (the metrics of `unimate_jax.metrics`), `eval.report` (tables) and
 `eval.protocol.evaluate` (all four). Split configs ship in `eval.configs`;
-`python -m unimate_jax.eval.text_consistency` trains the bundled text-consistency judge.
+`unimate train-judge` trains the bundled text-consistency judge.
 """
 from unimate_jax.eval.splits import ProtocolError
 

@@ -18,7 +18,7 @@ from unimate_jax.eval.splits import EvalPair, ProtocolError, Split
 from unimate_jax.fileio import atomic_write_json, atomic_write_text
 from unimate_jax.inference import batch
 from unimate_jax.inference.batch import output_path
-from unimate_jax.inference.model_file import DEFAULT_MODEL
+from unimate_jax.inference.bundled import DEFAULT_MODEL
 
 
 def clip_path(clips_dir: Path, index: int, asset) -> Path:

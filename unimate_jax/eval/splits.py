@@ -104,7 +104,7 @@ class Split:
     seed: int
     rigs: tuple
     config: object
-    zoo_rigs: dict = dataclasses.field(default_factory=dict)  # name -> data.zoo.Rig
+    zoo_rigs: dict = dataclasses.field(default_factory=dict)  # name -> data.zoo.ZooRig
 
     @property
     def num_prompts(self) -> int:
@@ -149,7 +149,7 @@ class ZooSplitRig:
     style: str
     held_out: str
     index: int
-    rig: object  # data.zoo.Rig
+    rig: object  # data.zoo.ZooRig
 
     @property
     def name(self) -> str:

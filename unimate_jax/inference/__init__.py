@@ -2,8 +2,8 @@
 sampling from a pairs file. Never imports `unimate_jax.train` (a training workdir is opened by
 `train.export.from_workdir`).
 
-Names are handed on lazily: `inference.batch` and `inference.request` are numpy only, so the
-CLI can read and check its inputs before `animator` and `model_file` import JAX.
+Names are handed on lazily: `inference.batch`, `inference.request` and `inference.bundled` are
+numpy only, so the CLI can read and check its inputs before `animator` and `model_file` import JAX.
 """
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ _LAZY = {
     "decode_clip": "unimate_jax.inference.decode",
     "ModelFile": "unimate_jax.inference.model_file",
     "ModelFileError": "unimate_jax.inference.model_file",
-    "DEFAULT_MODEL": "unimate_jax.inference.model_file",
+    "DEFAULT_MODEL": "unimate_jax.inference.bundled",
     "Pair": "unimate_jax.inference.batch",
     "SampleReport": "unimate_jax.inference.batch",
     "read_pairs": "unimate_jax.inference.batch",

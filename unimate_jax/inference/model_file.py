@@ -25,12 +25,12 @@ import numpy as np
 
 from unimate_jax.errors import UnimateError
 from unimate_jax.fileio import atomic_write_bytes
+from unimate_jax.inference.bundled import DEFAULT_MODEL
 from unimate_jax.model.fingerprint import fingerprint as make_fingerprint
 from unimate_jax.model.tadit import TADiT, param_shapes
 from unimate_jax.motion import FeatureStats
 
 FORMAT = "unimate-model/1"
-DEFAULT_MODEL = pathlib.Path(__file__).resolve().parents[1] / "assets" / "default_model.npz"
 
 
 class ModelFileError(UnimateError):

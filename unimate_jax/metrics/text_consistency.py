@@ -34,7 +34,7 @@ such clips are left out of the accuracy and counted as `unmapped` in the report.
 
 Inputs are canonical positions: y up, unit topology diameter, 30 FPS, the first frame facing +z
 (`motion.canonicalize`; `animation_features` does it). Everything is numpy/scipy: training the
-bundled judge (`python -m unimate_jax.eval.text_consistency --out FILE`) takes seconds on a CPU.
+bundled judge (`unimate train-judge --out FILE`) takes seconds on a CPU.
 """
 from __future__ import annotations
 
@@ -320,7 +320,7 @@ class ActionClassifier:
             raise TextConsistencyError(f"{path} is not a text-consistency model ({type(e).__name__}: {e})") from None
         if meta.get("format") != FORMAT or tuple(meta.get("feature_names", ())) != FEATURE_NAMES:
             raise TextConsistencyError(f"{path}: written for other features (format {meta.get('format')}); "
-                                       "retrain it with `python -m unimate_jax.eval.text_consistency`")
+                                       "retrain it with `unimate train-judge`")
         return cls(tuple(meta["actions"]), mean, std, weights, meta)
 
 

@@ -7,7 +7,7 @@ joint names and fifteen scripted motions, written out as BVH through the real `s
 goes through the same import and curation path as real data.
 
 Modules, one concept each:
-  rigs      `Rig` / `Limb` (a skeleton and the joint groups motions drive), the rig builder
+  rigs      `ZooRig` / `Chain` (a skeleton and the joint groups motions drive), the rig builder
   families  the ten family builders, `FAMILIES`, `make_rig`
   naming    naming styles (`NAME_STYLES`, `restyle`)
   pose      the pose track a script writes (`Pose`, `FPS`), easing curves
@@ -24,12 +24,12 @@ from unimate_jax.data.zoo.motions import FAMILY_MOTIONS
 from unimate_jax.data.zoo.naming import (ARM_FRONT_LEG_STYLES, ARM_NAMED_FRONT_LEGS, NAME_STYLES, restyle,
                                          split_side, style_name)
 from unimate_jax.data.zoo.pose import FPS
-from unimate_jax.data.zoo.rigs import CENTRE, LEFT, RIGHT, Limb, Rig, ZooError
+from unimate_jax.data.zoo.rigs import CENTRE, LEFT, RIGHT, Chain, ZooRig, ZooError
 from unimate_jax.data.zoo.writer import ZooSummary, make_zoo
 
 __all__ = [
     "ARM_FRONT_LEG_STYLES", "ARM_NAMED_FRONT_LEGS", "CENTRE", "FAMILIES", "FAMILY_BUILDERS", "FAMILY_MOTIONS",
-    "FPS", "LEFT", "MOTIONS", "NAME_STYLES", "RIGHT", "SUBJECTS", "TEMPLATES", "Limb", "MotionSpec", "Rig",
-    "ZooClip", "ZooError", "ZooSummary", "make_clip", "make_rig", "make_zoo", "restyle", "split_side",
+    "FPS", "LEFT", "MOTIONS", "NAME_STYLES", "RIGHT", "SUBJECTS", "TEMPLATES", "Chain", "MotionSpec",
+    "ZooClip", "ZooError", "ZooRig", "ZooSummary", "make_clip", "make_rig", "make_zoo", "restyle", "split_side",
     "style_name",
 ]

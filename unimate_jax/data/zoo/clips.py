@@ -10,7 +10,7 @@ from unimate_jax.animation import Animation
 from unimate_jax.data.zoo.captions import TEMPLATES, paraphrases
 from unimate_jax.data.zoo.motions import FAMILY_MOTIONS, SCRIPTS
 from unimate_jax.data.zoo.pose import Pose
-from unimate_jax.data.zoo.rigs import Rig, ZooError
+from unimate_jax.data.zoo.rigs import ZooRig, ZooError
 
 
 @dataclasses.dataclass(frozen=True)
@@ -35,7 +35,7 @@ class ZooClip:
     info: dict
 
 
-def make_clip(rig: Rig, motion: str, rng: np.random.Generator, frames: int = 90) -> ZooClip:
+def make_clip(rig: ZooRig, motion: str, rng: np.random.Generator, frames: int = 90) -> ZooClip:
     """Scripts `motion` on `rig` with speed/amplitude/phase drawn from `rng`."""
     if motion not in MOTIONS:
         raise ZooError(f"unknown zoo motion {motion!r}; choose from {', '.join(MOTIONS)}")

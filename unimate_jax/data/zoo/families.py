@@ -13,7 +13,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from unimate_jax.data.zoo.naming import restyle
-from unimate_jax.data.zoo.rigs import LEFT, RIGHT, Rig, RigBuilder, ZooError
+from unimate_jax.data.zoo.rigs import LEFT, RIGHT, ZooRig, RigBuilder, ZooError
 
 
 def _side_name(style: str, side: int, part: str) -> str:
@@ -28,7 +28,7 @@ def _side_name(style: str, side: int, part: str) -> str:
     return f"{part}_{'L' if l else 'R'}"  # suffix style
 
 
-def _biped(rng) -> Rig:
+def _biped(rng) -> ZooRig:
     b = RigBuilder()
     s = rng.uniform(0.8, 1.25)
     prefix = "mixamorig:" if rng.random() < 0.5 else ""
@@ -58,7 +58,7 @@ def _biped(rng) -> Rig:
     return b.build("biped", "lateral", thigh + shin)
 
 
-def _quadruped(rng) -> Rig:
+def _quadruped(rng) -> ZooRig:
     b = RigBuilder()
     s = rng.uniform(0.6, 1.6)
     leg = 40 * s * rng.uniform(0.8, 1.2)
@@ -110,7 +110,7 @@ def _sprawled_legs(b: RigBuilder, rng, body: int, names: Callable[[int, int, int
             b.limb(group, joints, side, phases(side, i))
 
 
-def _hexapod(rng) -> Rig:
+def _hexapod(rng) -> ZooRig:
     b = RigBuilder()
     s = rng.uniform(0.5, 1.5)
     body = b.add("Body", None, (0, 14 * s, 0))
@@ -128,7 +128,7 @@ def _hexapod(rng) -> Rig:
     return b.build("hexapod", "lateral", 25 * s)
 
 
-def _spider(rng) -> Rig:
+def _spider(rng) -> ZooRig:
     b = RigBuilder()
     s = rng.uniform(0.5, 1.5)
     body = b.add("Body", None, (0, 16 * s, 0))
@@ -145,7 +145,7 @@ def _spider(rng) -> Rig:
     return b.build("spider", "lateral", 30 * s)
 
 
-def _crab(rng) -> Rig:
+def _crab(rng) -> ZooRig:
     b = RigBuilder()
     s = rng.uniform(0.5, 1.5)
     body = b.add("Body", None, (0, 12 * s, 0))
@@ -161,7 +161,7 @@ def _crab(rng) -> Rig:
     return b.build("crab", "lateral", 20 * s)
 
 
-def _snake(rng) -> Rig:
+def _snake(rng) -> ZooRig:
     b = RigBuilder()
     s = rng.uniform(0.5, 1.8)
     n_front, n_tail = int(rng.integers(3, 6)), int(rng.integers(4, 9))
@@ -178,7 +178,7 @@ def _snake(rng) -> Rig:
     return b.build("snake", "body_axis", seg * (n_front + n_tail))
 
 
-def _fish(rng) -> Rig:
+def _fish(rng) -> ZooRig:
     b = RigBuilder()
     s = rng.uniform(0.5, 2.0)
     n_tail = int(rng.integers(2, 5))
@@ -201,7 +201,7 @@ def _fish(rng) -> Rig:
     return b.build("fish", "lateral", length)
 
 
-def _bird(rng) -> Rig:
+def _bird(rng) -> ZooRig:
     b = RigBuilder()
     s = rng.uniform(0.4, 1.6)
     leg = 20 * s * rng.uniform(0.8, 1.3)
@@ -226,7 +226,7 @@ def _bird(rng) -> Rig:
     return b.build("bird", "lateral", leg)
 
 
-def _robot_arm(rng) -> Rig:
+def _robot_arm(rng) -> ZooRig:
     b = RigBuilder()
     s = rng.uniform(0.6, 1.6)
     n_links = int(rng.integers(2, 5))
@@ -244,7 +244,7 @@ def _robot_arm(rng) -> Rig:
     return b.build("robot_arm", "empty", sum(lens))
 
 
-def _desk_lamp(rng) -> Rig:
+def _desk_lamp(rng) -> ZooRig:
     b = RigBuilder()
     s = rng.uniform(0.6, 1.5)
     lower, upper = 25 * s * rng.uniform(0.8, 1.2), 22 * s * rng.uniform(0.8, 1.2)
@@ -263,7 +263,7 @@ FAMILY_BUILDERS: dict[str, Callable] = {
 FAMILIES = tuple(FAMILY_BUILDERS)
 
 
-def make_rig(family: str, rng: np.random.Generator, styles: Sequence[str] | None = None) -> Rig:
+def make_rig(family: str, rng: np.random.Generator, styles: Sequence[str] | None = None) -> ZooRig:
     """A random skeleton of `family` (proportions and chain lengths drawn from `rng`).
 
     styles: naming styles to draw from (None: keep the builder's names, as the zoo always did).

@@ -15,7 +15,7 @@ import math
 import numpy as np
 
 from unimate_jax.data.zoo.pose import Pose, smootherstep
-from unimate_jax.data.zoo.rigs import Limb, Rig, ZooError, unit
+from unimate_jax.data.zoo.rigs import Chain, ZooRig, ZooError, unit
 
 WALK_DUTY, RUN_DUTY = 0.6, 0.5  # duty factor: the fraction of a gait cycle a foot is on the ground
 _SWING_HOLD = 0.1  # fraction of the swing at each end where the foot only rises / settles
@@ -72,7 +72,7 @@ class _LegGeometry:
         return float(np.hypot(self.foot[2], self.foot[1]) if self.upright else np.hypot(self.foot[0], self.foot[2]))
 
 
-def _leg_geometry(rig: Rig, leg: Limb) -> _LegGeometry:
+def _leg_geometry(rig: ZooRig, leg: Chain) -> _LegGeometry:
     rest = rig.skeleton.rest_positions
     j = leg.joints
     if len(j) < 3:
@@ -91,7 +91,7 @@ def _leg_geometry(rig: Rig, leg: Limb) -> _LegGeometry:
     return _LegGeometry(bool(leg.upright), u1, u2, foot, bend)
 
 
-def half_stride(rig: Rig, amp: float) -> float:
+def half_stride(rig: ZooRig, amp: float) -> float:
     """The foot's travel each side of its rest place, for a leg swing of `amp` radians.
 
     The shortest leg sets it (every leg plants its foot at the same root speed); sprawled legs

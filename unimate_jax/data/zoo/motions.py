@@ -14,7 +14,7 @@ import numpy as np
 
 from unimate_jax.data.zoo.gait import RUN_DUTY, WALK_DUTY, half_stride, step_legs
 from unimate_jax.data.zoo.pose import FPS, Pose, ease, window
-from unimate_jax.data.zoo.rigs import LEFT, RIGHT, Limb
+from unimate_jax.data.zoo.rigs import LEFT, RIGHT, Chain
 
 
 def _arm_swing(p: Pose, phase_t, amp: float) -> None:
@@ -44,7 +44,7 @@ def _breathe(p: Pose, rng, amp=None, arms_down: bool = True) -> None:
         _arm_swing(p, np.zeros_like(p.t), 0.0)
 
 
-def _chain_wave(p: Pose, chain: Limb, amp, freq, phase, k_step=0.7, axis=(0.0, 1.0, 0.0), grow=True):
+def _chain_wave(p: Pose, chain: Chain, amp, freq, phase, k_step=0.7, axis=(0.0, 1.0, 0.0), grow=True):
     n = len(chain.joints)
     for k, j in enumerate(chain.joints):
         scale = (0.4 + 0.6 * (k + 1) / n) if grow else 1.0

@@ -9,7 +9,7 @@ from __future__ import annotations
 import dataclasses
 import re
 
-from unimate_jax.data.zoo.rigs import CENTRE, LEFT, RIGHT, Rig, ZooError
+from unimate_jax.data.zoo.rigs import CENTRE, LEFT, RIGHT, ZooRig, ZooError
 
 NAME_STYLES = ("mixamo", "max_biped", "truebones", "cmu", "blender", "unreal", "maya_hik", "unnamed")
 
@@ -61,7 +61,7 @@ def style_name(style: str, side: int, part: str, index: int) -> str:
     raise ZooError(f"unknown naming style {style!r}; choose from {', '.join(NAME_STYLES)}")
 
 
-def restyle(rig: Rig, style: str) -> Rig:
+def restyle(rig: ZooRig, style: str) -> ZooRig:
     """The same rig with every joint name spelled in `style` (topology and motion untouched)."""
     parts = ARM_NAMED_FRONT_LEGS if style in ARM_FRONT_LEG_STYLES else {}
     raw = []

@@ -5,7 +5,7 @@ import numpy as np
 
 from unimate_jax import rotations as rot
 from unimate_jax.animation import Animation
-from unimate_jax.data.zoo.rigs import Rig
+from unimate_jax.data.zoo.rigs import ZooRig
 
 FPS = 30.0
 
@@ -13,7 +13,7 @@ FPS = 30.0
 class Pose:
     """Accumulates per-joint rotations (T, J, 4) and the root trajectory (T, 3) of one clip."""
 
-    def __init__(self, rig: Rig, frames: int):
+    def __init__(self, rig: ZooRig, frames: int):
         self.rig = rig
         self.t = np.arange(frames) / FPS
         self.u = np.arange(frames) / max(frames - 1, 1)  # normalised time in [0, 1]

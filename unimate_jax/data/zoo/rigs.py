@@ -21,7 +21,7 @@ class ZooError(UnimateError, ValueError):
 
 
 @dataclasses.dataclass(frozen=True)
-class Limb:
+class Chain:
     """A chain of joints (BFS indices, proximal first) that moves as one unit.
 
     Attributes:
@@ -53,7 +53,7 @@ class Limb:
 
 
 @dataclasses.dataclass(frozen=True)
-class Rig:
+class ZooRig:
     """One skeleton of a family with the joint groups its motions drive.
 
     Attributes:
@@ -75,7 +75,7 @@ class Rig:
     size: float
     style: str = "builder"
 
-    def group(self, name: str) -> tuple[Limb, ...]:
+    def group(self, name: str) -> tuple[Chain, ...]:
         return self.groups.get(name, ())
 
 
@@ -115,7 +115,7 @@ class RigBuilder:
     def limb(self, group: str, joints: list[int], side: int = CENTRE, phase: float = 0.0):
         self.limbs.setdefault(group, []).append((joints, side, phase))
 
-    def build(self, family: str, facing: str, size: float) -> Rig:
+    def build(self, family: str, facing: str, size: float) -> ZooRig:
         skel, order = Skeleton.from_parents(self.parents, self.offsets, self.names, self.ends)
         if family != "fish":  # stand the rest pose on the floor: lowest joint or end site at y = 0
             rest = skel.rest_positions
@@ -134,6 +134,6 @@ class RigBuilder:
                 idx = tuple(int(new_of_old[j]) for j in joints)
                 tip = rest[idx[-1]] + np.asarray(ends.get(idx[-1], (0.0, 0.0, 0.0)))
                 d = unit(tip - rest[idx[0]], (0.0, -1.0, 0.0))
-                out.append(Limb(idx, side, phase, tuple(float(v) for v in d)))
+                out.append(Chain(idx, side, phase, tuple(float(v) for v in d)))
             groups[group] = tuple(out)
-        return Rig(family, skel, groups, facing, float(rest[0, 1]), float(size))
+        return ZooRig(family, skel, groups, facing, float(rest[0, 1]), float(size))

@@ -21,7 +21,7 @@ from unimate_jax.data.zoo.clips import make_clip
 from unimate_jax.data.zoo.families import FAMILIES, FAMILY_BUILDERS, make_rig
 from unimate_jax.data.zoo.motions import FAMILY_MOTIONS
 from unimate_jax.data.zoo.naming import NAME_STYLES
-from unimate_jax.data.zoo.rigs import Rig, ZooError
+from unimate_jax.data.zoo.rigs import ZooRig, ZooError
 from unimate_jax.fileio import atomic_write_json
 
 
@@ -90,7 +90,7 @@ def make_zoo(out_dir, families: Sequence[str] | None = None, clips_per_family: i
     if progress:
         from tqdm import tqdm
         bar = tqdm(total=len(jobs), desc="zoo", unit="clip")
-    rigs: dict[tuple[str, int], Rig] = {}
+    rigs: dict[tuple[str, int], ZooRig] = {}
     captions, rows = {}, []
     for family, k, i, motion in jobs:
         if (family, k) not in rigs:

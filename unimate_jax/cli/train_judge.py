@@ -1,4 +1,4 @@
-"""`python -m unimate_jax.eval.text_consistency --out FILE`: trains the bundled text-consistency judge.
+"""`unimate train-judge --out FILE`: trains the bundled text-consistency judge.
 
 The judge itself (features, classifier, scoring) is `unimate_jax.metrics.text_consistency`.
 """
@@ -11,8 +11,8 @@ from unimate_jax.metrics.text_consistency import DEFAULT_MODEL, TRAIN_SEED, trai
 
 
 def main(argv=None) -> int:
-    """`python -m unimate_jax.eval.text_consistency --out FILE`: train, report, save the judge."""
-    p = argparse.ArgumentParser(prog="python -m unimate_jax.eval.text_consistency",
+    """`unimate train-judge [--out FILE]`: train the zoo action classifier, report, save it."""
+    p = argparse.ArgumentParser(prog="unimate train-judge",
                                 description="train the zoo action classifier that scores text consistency")
     p.add_argument("--out", default=str(DEFAULT_MODEL), help="output .npz (default: the bundled file)")
     p.add_argument("--clips-per-motion", type=int, default=24)
@@ -25,7 +25,3 @@ def main(argv=None) -> int:
     print(json.dumps(report, indent=1))
     print(f"wrote {args.out}")
     return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
