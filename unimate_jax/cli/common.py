@@ -83,8 +83,10 @@ def common_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--steps", type=positive(int), help="Euler steps (default: the model's, 50)")
     p.add_argument("--cfg", type=float, help="classifier-free guidance scale (default: the model's; "
                                              "2 for the bundled model, 3 in configs/paper.py)")
-    p.add_argument("--checkpoint", help="a training workdir (its EMA params) or a model file "
-                                        "(.npz from `unimate export`); default: the bundled model")
+    p.add_argument("--checkpoint", help="a training workdir (its EMA params), a model file "
+                                        "(.npz from `unimate export`) or a converted released "
+                                        "model (.npz from `unimate convert`, docs/released.md); "
+                                        "default: the bundled model")
     p.add_argument("--foot-lock", action="store_true",
                    help="pin planted feet (contact joints from the joint names, DLS IK over up to "
                         "three parents; held keyframes and joints are left exact) and print skate "
