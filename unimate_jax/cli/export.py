@@ -23,6 +23,12 @@ def main(argv=None) -> int:
         raise CommandError(f"--out {args.out!r}: model files end in .npz")
 
     t0 = time.perf_counter()
+    from unimate_jax.train import official
+    if official.is_official_workdir(args.workdir):   # a fine-tuned released model: converted format
+        out = official.export(args.workdir, args.out, args.step)
+        print(f"wrote {out}: converted model file ({out.stat().st_size / 1e6:.1f} MB, "
+              f"{time.perf_counter() - t0:.1f} s)")
+        return 0
     mf = from_workdir(args.workdir, args.step)
     model_file.save(args.out, mf.params, mf.stats, mf.config, mf.fingerprint, step=mf.step,
                     source=f"{pathlib.Path(args.workdir).name} step {mf.step}")

@@ -9,6 +9,7 @@ import argparse
 
 from unimate_jax.cli.common import enable_compilation_cache
 from unimate_jax.config_loading import apply_overrides, load_config
+from unimate_jax.errors import UnimateError
 from unimate_jax.model.config import validate_model_config
 from unimate_jax.train.loop import train_and_evaluate
 
@@ -16,7 +17,17 @@ from unimate_jax.train.loop import train_and_evaluate
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="unimate train", description=(
         "Train TADiT from a python config; resumes automatically from WORKDIR/checkpoints."))
-    p.add_argument("--config", required=True, help="configs/X.py[:variant,tokens]")
+    p.add_argument("--config", help="configs/X.py[:variant,tokens] (required unless --init-from; "
+                   "with it, configs/released/<family>.py or a config of train/data/mesh only)")
+    p.add_argument("--init-from", dest="init_from", metavar="MODEL.npz",
+                   help="fine-tune a converted released model (`unimate convert`) with the "
+                        "official representation and losses")
+    p.add_argument("--text-encoder", dest="text_encoder", metavar="DIR",
+                   help="with --init-from: local FLAN-T5-base folder (or $UNIMATE_TEXT_ENCODER); "
+                        "--set data.text_encoder=hashing for a test run without it")
+    p.add_argument("--normalization", choices=("objaverse", "mixamo", "truebones"),
+                   help="with --init-from: the release's statistics to normalise with "
+                        "(default objaverse, or the model's only set)")
     p.add_argument("--workdir", required=True, help="checkpoints + metrics.jsonl go here")
     p.add_argument("--steps", type=int, help="override train.steps")
     p.add_argument("--data", help="preprocessed shard directory (overrides data.dir)")
@@ -38,7 +49,18 @@ def config_from_args(args):
     The model section is validated after every override, so an impossible `--set` is a
     ConfigError (one line) before anything is built.
     """
-    config = load_config(args.config)
+    if args.config:
+        config = load_config(args.config)
+    elif args.init_from:   # the model comes from the file; run sections from their defaults
+        import ml_collections
+
+        from unimate_jax.train.config import add_sections
+        config = add_sections(ml_collections.ConfigDict())
+    else:
+        raise UnimateError("unimate train needs --config (or --init-from MODEL.npz)")
+    if args.init_from and "model" in config and "train" not in config:
+        from unimate_jax.train.config import add_sections
+        add_sections(config)    # configs/released/<family>.py has no run sections
     apply_overrides(config, args.set)
     if args.steps is not None:
         apply_overrides(config, [f"train.steps={args.steps}"])
@@ -49,7 +71,8 @@ def config_from_args(args):
         config.mesh.coordinator_address = args.coordinator_address or ""
         config.mesh.num_processes = int(args.num_processes or 0)
         config.mesh.process_id = -1 if args.process_id is None else int(args.process_id)
-    validate_model_config(config.model)
+    if "model" in config:
+        validate_model_config(config.model)
     return config
 
 
@@ -59,5 +82,10 @@ def main(argv=None) -> int:
     config = config_from_args(args)
     if config.train.get("compilation_cache", True):
         enable_compilation_cache(config)
+    if args.init_from:
+        from unimate_jax.train.official import finetune
+        finetune(config, args.workdir, args.init_from, text_encoder=args.text_encoder,
+                 normalization=args.normalization)
+        return 0
     train_and_evaluate(config, args.workdir)
     return 0

@@ -1,0 +1,636 @@
+"""Fine-tuning a converted released model: `unimate train --init-from MODEL.npz`.
+
+The model, its normalisation and its losses are the release's; the machinery (train step,
+EMA, AdamW, sharding, Orbax checkpoints, metrics) is ours. Only the loss function and the
+batches differ from `train.loop`:
+
+- data: motion files (`data.dir` a folder of .bvh/.glb/.gltf/.fbx, or the procedural zoo's BVH
+  folder when `data.dir` is empty), each clip conditioned with `official.condition` and cut into
+  60-frame windows with `official.encode` (the family's statistics), the text through the run's
+  text source (FLAN-T5 from `--text-encoder`, or "hashing" for tests); clips whose rig the model
+  cannot take (too many joints, no facing pair) are skipped with a count;
+- loss: the official flow-matching objective (`loss_terms`): linear path x_t = t x1 + (1-t) x0,
+  t ~ U[0, 1), velocity target x1 - x0, plus `lambda_geo` x geodesic distance of the 6-D
+  rotations and `lambda_smooth` x squared frame differences of the velocity channels of the
+  predicted clean clip (de-normalised), masked to the real joints and frames; caption dropout
+  with the model's `cond_mask_prob` (the official CFG training);
+- init: the converted file's weights are both the params and the EMA start;
+- export: `export(workdir, out)` writes the EMA params back as a converted model file.
+Batch k is a pure function of (train.seed, k), so a killed run resumes exactly.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import pathlib
+import sys
+import time
+from collections import OrderedDict
+from typing import Any, Callable, Sequence
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from unimate_jax.errors import UnimateError
+from unimate_jax.fileio import atomic_write_text
+
+OFFICIAL_FILE = "official.json"        # beside the checkpoints: what `export` needs
+MOTION_SUFFIXES = (".bvh", ".glb", ".gltf", ".fbx")
+DEFAULT_WEIGHTS = {"lambda_geo": 0.5, "lambda_smooth": 0.1, "cond_mask_prob": 0.1}
+
+
+class FinetuneError(UnimateError, ValueError):
+    """A fine-tuning run that cannot start (config/model mismatch, no usable clip, ...)."""
+
+
+# ----------------------------------------------------------------------------- losses
+def rot6d_to_matrix_safe(d6):
+    """(..., 6) -> (..., 3, 3), columns x, y, z; NaNs zeroed and 1e-8 added as the release does."""
+    d6 = jnp.nan_to_num(d6) + 1e-8
+    a, b = d6[..., 0:3], d6[..., 3:6]
+    x = a / jnp.linalg.norm(a, axis=-1, keepdims=True)
+    z = jnp.cross(x, b)
+    z = z / jnp.linalg.norm(z, axis=-1, keepdims=True)
+    y = jnp.cross(z, x)
+    return jnp.stack([x, y, z], axis=-1)
+
+
+def geodesic(r_pred, r_true):
+    """Rotation angle between (..., 3, 3) matrices, the cosine clipped to 1e-6 inside [-1, 1]."""
+    trace = jnp.einsum("...ji,...ji->...", r_pred, r_true)   # trace(R_pred^T R_true)
+    return jnp.arccos(jnp.clip((trace - 1.0) / 2.0, -1.0 + 1e-6, 1.0 - 1e-6))
+
+
+def loss_terms(out, xt, t, x0, x1, batch, lambda_geo: float, lambda_smooth: float):
+    """Per-clip official loss terms for one model call.
+
+    out: model output (B, J, 12, T) (a velocity); xt = t x1 + (1 - t) x0; x0, x1 (B, J, 12, T)
+    normalised; t (B,); batch: `n_joints` (B,), `motion_length` (B,), `mean`/`std` (B, J, 12).
+    Returns {"diff", "geo", "smooth", "loss"} each (B,):
+      diff   = sum_mask (x1 - x0 - out)^2 / (L * N * 12)
+      geo    = sum_mask angle(R6(x1_hat), R6(x1)) / (L * N), x1_hat = xt + (1 - t) out,
+               both de-normalised, R6 the rotation of channels 3:9
+      smooth = sum_pairs (v_hat[f+1] - v_hat[f])^2 / (max(L - 1, 1) * N * 3), v_hat channels 9:12
+      loss   = diff + lambda_geo geo + lambda_smooth smooth
+    with N the clip's joints and L its frames; padded joints and frames weigh 0.
+    """
+    b, j, _, frames = x1.shape
+    n = batch["n_joints"].astype(jnp.float32)
+    length = batch["motion_length"].astype(jnp.float32)
+    jm = (jnp.arange(j)[None] < batch["n_joints"][:, None]).astype(jnp.float32)        # (B, J)
+    fm = (jnp.arange(frames)[None] < batch["motion_length"][:, None]).astype(jnp.float32)  # (B, T)
+    w = jm[:, :, None] * fm[:, None, :]                                                 # (B, J, T)
+    diff = jnp.sum(jnp.square(x1 - x0 - out) * w[:, :, None], axis=(1, 2, 3)) / (length * n * 12)
+    terms = {"diff": diff}
+    loss = diff
+    mean, std = batch["mean"][..., None], batch["std"][..., None]
+    pred = (xt + (1.0 - t)[:, None, None, None] * out) * std + mean
+    true = x1 * std + mean
+    # Padded rows get the identity rotation before the conversion: their zero 6-D vectors make
+    # the Gram-Schmidt cross product vanish (0/0), and a NaN times a zero mask stays NaN.
+    ident = jnp.asarray([1.0, 0.0, 0.0, 0.0, 1.0, 0.0], pred.dtype)
+    perm = lambda a: jnp.where(w[..., None] > 0, jnp.transpose(a[:, :, 3:9], (0, 1, 3, 2)), ident)
+    ang = geodesic(rot6d_to_matrix_safe(perm(pred)), rot6d_to_matrix_safe(perm(true)))  # (B, J, T)
+    terms["geo"] = jnp.sum(ang * w, axis=(1, 2)) / (length * n)
+    v = pred[:, :, 9:12]
+    dv = v[..., 1:] - v[..., :-1]
+    pair = w[..., 1:] * w[..., :-1]
+    terms["smooth"] = (jnp.sum(jnp.square(dv) * pair[:, :, None], axis=(1, 2, 3))
+                       / (jnp.maximum(length - 1, 1) * n * 3))
+    if lambda_geo > 0:
+        loss = loss + lambda_geo * terms["geo"]
+    if lambda_smooth > 0:
+        loss = loss + lambda_smooth * terms["smooth"]
+    terms["loss"] = loss
+    return terms
+
+
+MODEL_KEYS = ("tpos_first_frame", "tpos_first_frame_parents", "n_joints", "motion_length",
+              "joint_depths", "joint_relations", "graph_dist", "spectral_feats", "joint_names_emb",
+              "caption_emb", "caption_tokens", "caption_mask")
+
+
+def make_loss_fn(model_cfg, weights: dict):
+    """`loss_fn(params, batch, rng) -> (loss, terms)` for the train step: the batch mean of
+    `loss_terms` with t ~ U[0, 1), x0 ~ N(0, I) and caption dropout p = cond_mask_prob."""
+    from unimate_jax.official.forward import apply
+
+    lg, ls, p = (float(weights[k]) for k in ("lambda_geo", "lambda_smooth", "cond_mask_prob"))
+
+    def loss_fn(params, batch, rng):
+        x1 = batch["x1"]
+        k_t, k_x, k_d = jax.random.split(rng, 3)
+        t = jax.random.uniform(k_t, (x1.shape[0],), jnp.float32)
+        x0 = jax.random.normal(k_x, x1.shape, jnp.float32)
+        drop = jax.random.bernoulli(k_d, p, (x1.shape[0],))
+        xt = t[:, None, None, None] * x1 + (1.0 - t[:, None, None, None]) * x0
+        cond = {k: batch[k] for k in MODEL_KEYS if k in batch}
+        out = apply(params, model_cfg, xt, t, cond, force_mask=drop)
+        terms = loss_terms(out, xt, t, x0, x1, batch, lg, ls)
+        return jnp.mean(terms["loss"]), {f"loss_{k}": jnp.mean(v) for k, v in terms.items()
+                                          if k != "loss"}
+
+    return loss_fn
+
+
+def loss_weights(official_config: dict) -> dict:
+    """lambda_geo, lambda_smooth (training section) and cond_mask_prob (model) of the release."""
+    tr, mo = official_config.get("training") or {}, official_config.get("model") or {}
+    return {"lambda_geo": float(tr.get("lambda_geo", DEFAULT_WEIGHTS["lambda_geo"])),
+            "lambda_smooth": float(tr.get("lambda_smooth", DEFAULT_WEIGHTS["lambda_smooth"])),
+            "cond_mask_prob": float(mo.get("cond_mask_prob", DEFAULT_WEIGHTS["cond_mask_prob"]))}
+
+
+# ----------------------------------------------------------------------------- params back
+def to_state_dict(params, model_cfg) -> "OrderedDict[str, np.ndarray]":
+    """Our param tree -> the official state dict (inverse of `official.params.from_state_dict`).
+
+    `from_state_dict` only gathers entries (transposes, reshapes, splits; the shared spectral
+    encoder repeated under every block), so its inverse is found by probing it with index codes:
+    every official entry gets its flat index, then its tensor number, and each of our entries
+    says where it came from. Every official entry must be reached (copies from their source).
+    """
+    from unimate_jax.official.params import from_state_dict, state_dict_shapes
+
+    shapes = state_dict_shapes(model_cfg)
+    names = list(shapes)
+    copies = _rope_copies(names, model_cfg)        # copy name -> shared source name
+    sources = [n for n in names if n not in copies]
+
+    def probe(fill):
+        t = {n: fill(i, shapes[n]) for i, n in enumerate(names) if n not in copies}
+        for c, s in copies.items():
+            t[c] = t[s]
+        return jax.tree_util.tree_leaves(from_state_dict(t, model_cfg))
+
+    # float32 holds integers exactly up to 2^24: the largest released tensor is far below.
+    local = probe(lambda i, s: (np.arange(int(np.prod(s)), dtype=np.float64) + 1).reshape(s))
+    which = probe(lambda i, s: np.full(s, i + 1, np.float64))
+    ours = jax.tree_util.tree_leaves(params)
+    out = {n: np.full(int(np.prod(shapes[n])), np.nan, np.float32) for n in sources}
+    for loc, wh, val in zip(local, which, ours):
+        loc, wh = np.asarray(loc).ravel().astype(np.int64) - 1, np.asarray(wh).ravel().astype(np.int64) - 1
+        val = np.asarray(val, np.float32).ravel()
+        for i in np.unique(wh):
+            sel = wh == i
+            out[names[i]][loc[sel]] = val[sel]
+    tensors = OrderedDict()
+    for n in names:
+        src = copies.get(n, n)
+        flat = out[src]
+        if np.isnan(flat).any():
+            raise FinetuneError(f"to_state_dict: {src} is not reached by the param tree")
+        tensors[n] = flat.reshape(shapes[n]).copy()
+    return tensors
+
+
+def _rope_copies(names: Sequence[str], mc) -> dict:
+    """The per-block copies of the one shared spectral encoder (state_dict repeats it)."""
+    full = mc.attention_layout == "full"
+    root = "rope" if full else "rope_j"
+    sub = "attn" if full else "s_attn"
+    shared = [n for n in names if n.startswith(f"{root}.spectral_encoder.")]
+    out = {}
+    for i in range(mc.num_blocks):
+        for s in shared:
+            c = f"transformer_blocks.{i}.{sub}.rope" + s[len(root):]
+            if c in names:
+                out[c] = s
+    return out
+
+
+# ----------------------------------------------------------------------------- init
+def load_init(path, config=None):
+    """The converted model at `path` (`official.load`), its meta, and the run's config.
+
+    `config` (e.g. from `configs/released/<family>.py`) must describe the same model: any model
+    key that differs in shape or architecture is an error naming it. A config without a model
+    section (or None) takes the file's model and keeps its own train/data/mesh sections; missing
+    sections get their defaults.
+    """
+    from unimate_jax.official import load
+    from unimate_jax.official.model_file import read_meta
+    from unimate_jax.train.config import add_sections
+
+    model = load(path)
+    meta = read_meta(path)
+    if config is None or "model" not in config:
+        # no model section: the file's own model, with the run sections of `config`
+        sections = {} if config is None else {k: config[k] for k in ("train", "data", "mesh")
+                                              if k in config}
+        config = model.config
+        for k, v in sections.items():
+            config[k] = v
+    else:
+        mine, theirs = config.model.to_dict(), model.config.model.to_dict()
+        # compute choices (dtype, fused kernels, attention backend) may differ: they keep shapes
+        free = {"dtype", "param_dtype", "compute_dtype", "attention_impl", "remat", "fused",
+                "scan_blocks", "use_fused_kernels"}
+        first = ("d_model", "num_blocks", "num_heads", "joint_buckets", "text_dim")  # clearest
+        for k in sorted(set(mine) | set(theirs), key=lambda k: (k not in first, k)):
+            if k in free:
+                continue
+            a, b = mine.get(k), theirs.get(k)
+            if (list(a) if isinstance(a, tuple) else a) != (list(b) if isinstance(b, tuple) else b):
+                raise FinetuneError(f"--config model.{k}={a!r} but {path} was trained with {b!r} "
+                                    f"(family {model.family}); use configs/released/{model.family}.py")
+        if config.get("family") and config.family != model.family:
+            raise FinetuneError(f"--config is family {config.family!r}, {path} is {model.family!r}")
+    for section in ("train", "data", "mesh"):
+        if section not in config:
+            add_sections(config, **{s: (config[s].to_dict() if s in config else None)
+                                    for s in ("train", "data", "mesh")})
+            break
+    if "family" not in config:
+        config.family = model.family
+    return model, meta, config
+
+
+# ----------------------------------------------------------------------------- data
+@dataclasses.dataclass
+class Clip:
+    """One training clip: its official conditioning (batch of 1), rig, animation, frame count."""
+
+    name: str
+    cond: dict
+    rig: Any
+    animation: Any
+    frames: int                     # feature frames (poses - 1 after the frame-rate halving)
+    captions: list                  # [(pooled (D,), tokens (L, D))] of its captions
+
+
+def motion_files(folder) -> list[pathlib.Path]:
+    folder = pathlib.Path(folder)
+    return sorted(p for p in folder.rglob("*") if p.suffix.lower() in MOTION_SUFFIXES and p.is_file())
+
+
+def _captions(folder: pathlib.Path) -> dict:
+    path = folder / "captions.json"
+    if not path.is_file():
+        return {}
+    raw = json.loads(path.read_text())
+    out = {}
+    for k, v in raw.items():
+        if isinstance(v, str):
+            v = [v]
+        elif isinstance(v, dict):
+            v = v.get("captions", [])
+        out[k] = [c for c in v if isinstance(c, str) and c]
+    return out
+
+
+def _animations(path: pathlib.Path):
+    from unimate_jax.io import load
+    return list(load(path).animations)
+
+
+def _text_fns(text):
+    """(embed, embed_tokens) of a text source: FlanT5 (embed_tokens) or ours (encode)."""
+    tokens = getattr(text, "embed_tokens", None) or getattr(text, "encode", None)
+    return text.embed, tokens
+
+
+def check_normalization(model, normalization: str | None = None) -> str:
+    """The statistics set to normalise with: `normalization`, or objaverse when the release has
+    it (as inference defaults), else its first; FinetuneError when the model lacks it."""
+    have = sorted(model.stats or {})
+    if normalization is None:
+        normalization = "objaverse" if "objaverse" in have or not have else have[0]
+    if normalization not in have:
+        raise FinetuneError(f"normalization {normalization!r} is not in the model's statistics "
+                            f"({', '.join(have) or 'none'})")
+    return normalization
+
+
+def load_clips(folder, model, text, normalization: str | None = None, stream=sys.stderr) -> list[Clip]:
+    """Every clip of the motion files under `folder` the model can take, conditioned."""
+    from unimate_jax.official import condition
+    from unimate_jax.official.condition import caption, model_limits
+    from unimate_jax.official.representation import canonical_motion, features
+
+    normalization = check_normalization(model, normalization)
+    folder = pathlib.Path(folder)
+    files = motion_files(folder)
+    if not files:
+        raise FinetuneError(f"{folder}: no motion files ({', '.join(MOTION_SUFFIXES)})")
+    caps = _captions(folder)
+    embed, embed_tokens = _text_fns(text)
+    _, _, width = model_limits(model)
+    clips, skipped = [], {}
+    for path in files:
+        rel = path.relative_to(folder).as_posix()
+        for k, anim in enumerate(_animations(path)):
+            try:
+                cond, rig = condition(anim, model, embed, family=normalization)
+                n = features(rig, *canonical_motion(rig, anim)).shape[0]
+            except UnimateError as e:
+                reason = str(e).split(";")[0][:80]
+                skipped[reason] = skipped.get(reason, 0) + 1
+                continue
+            if n < 1:
+                skipped["fewer than 2 frames"] = skipped.get("fewer than 2 frames", 0) + 1
+                continue
+            entries = []
+            for c in caps.get(rel, []):
+                e = caption(c, embed, embed_tokens, width)
+                entries.append((e["caption_emb"][0], e["caption_tokens"][0]))
+            clips.append(Clip(f"{rel}#{k}", cond, rig, anim, int(n), entries))
+    if stream is not None and skipped:
+        for reason, count in sorted(skipped.items()):
+            print(f"skipped {count} clip(s): {reason}", file=stream)
+    if not clips:
+        raise FinetuneError(f"{folder}: no clip the model can take ({len(files)} files; "
+                            + "; ".join(f"{c}x {r}" for r, c in skipped.items()) + ")")
+    return clips
+
+
+class Batches:
+    """Host batches of official windows; batch k depends only on (seed, k) (exact resume).
+
+    Each row: a clip drawn uniformly, a window start uniform over the starts that keep the
+    window full (start 0 when the clip is shorter than 60 frames), one of its captions (none when
+    it has none). This process takes rows [pid * local, (pid + 1) * local) of the global batch.
+    """
+
+    def __init__(self, clips: Sequence[Clip], global_batch: int, seed: int, model_cfg, *,
+                 process_index: int = 0, process_count: int = 1, start_step: int = 0):
+        self.clips, self.batch, self.seed = list(clips), int(global_batch), int(seed)
+        self.local = self.batch // process_count
+        self.lo = process_index * self.local
+        self.step = int(start_step)
+        self.width = int(model_cfg.text_dim)
+        self.cross = model_cfg.text_conditioning == "cross_attention"
+        self.tokens = max([1] + [c[1].shape[0] for clip in self.clips for c in clip.captions])
+
+    def __iter__(self):
+        return self
+
+    def __next__(self):
+        b = self.batch_at(self.step)
+        self.step += 1
+        return b
+
+    def batch_at(self, step: int) -> dict:
+        from unimate_jax.official.representation import encode
+        from unimate_jax.official.representation import WINDOW
+
+        rng = np.random.default_rng([self.seed, int(step)])
+        idx = rng.integers(len(self.clips), size=self.batch)
+        u_start, u_cap = rng.random(self.batch), rng.random(self.batch)
+        rows = []
+        for r in range(self.lo, self.lo + self.local):
+            clip = self.clips[idx[r]]
+            start = int(u_start[r] * (max(clip.frames - WINDOW, 0) + 1))
+            x1, _ = encode(clip.rig, clip.animation, start)
+            row = {k: np.asarray(v)[0] for k, v in clip.cond.items()
+                   if k in MODEL_KEYS or k in ("mean", "std")}
+            slots = row["tpos_first_frame"].shape[0]
+            row["x1"] = np.zeros((slots,) + x1.shape[2:], np.float32)   # padded joints are 0
+            row["x1"][: x1.shape[1]] = x1[0]
+            row["motion_length"] = np.int32(min(clip.frames - start, WINDOW))
+            emb = np.zeros(self.width, np.float32)
+            tok = np.zeros((self.tokens, self.width), np.float32)
+            mask = np.zeros(self.tokens, bool)
+            mask[0] = True
+            if clip.captions:
+                e, t = clip.captions[int(u_cap[r] * len(clip.captions))]
+                emb, tok[: t.shape[0]], mask[: t.shape[0]] = e, t, True
+            row["caption_emb"] = emb
+            if self.cross:
+                row["caption_tokens"], row["caption_mask"] = tok, mask
+            else:
+                row.pop("caption_tokens", None)
+                row.pop("caption_mask", None)
+            rows.append(row)
+        out = {}
+        for k in rows[0]:
+            v = np.stack([np.asarray(r[k]) for r in rows])
+            if v.dtype == np.float64:
+                v = v.astype(np.float32)
+            elif v.dtype == np.int64:
+                v = v.astype(np.int32)
+            out[k] = v
+        return out
+
+
+# ----------------------------------------------------------------------------- the run
+def text_source(config, text_encoder=None):
+    """`--text-encoder DIR` (FLAN-T5) or, with data.text_encoder="hashing", the hashing encoder
+    at the model's width (tests)."""
+    mc = config.model
+    if config.data.get("text_encoder") == "hashing" and not text_encoder:
+        from unimate_jax.text.hashing import HashingTextEncoder
+        return HashingTextEncoder(dim=int(mc.text_dim))
+    from unimate_jax.official.text import FlanT5
+    return FlanT5.load(text_encoder, width=int(mc.text_dim))
+
+
+def data_folder(config) -> pathlib.Path:
+    """`data.dir` (a folder of motion files) or the cached zoo's BVH folder."""
+    if config.data.dir:
+        path = pathlib.Path(config.data.dir).expanduser()
+        if (path / "manifest.json").is_file():
+            raise FinetuneError(f"{path} is a shard folder: fine-tuning a converted model reads the "
+                                "motion files themselves (pass their folder as --data)")
+        if not path.is_dir():
+            raise FinetuneError(f"--data {path}: no such folder")
+        return path
+    from unimate_jax.train.task import zoo_dataset_dir
+    return zoo_dataset_dir(config).parent / "bvh"
+
+
+def finetune(config, workdir, init_from, *, text=None, text_encoder=None,
+             stream="stdout", normalization: str | None = None):
+    """Fine-tunes the converted model `init_from` per `config`; returns `loop.TrainResult`.
+
+    Resumes from the latest checkpoint in `workdir`; writes `official.json` (the release's
+    config and statistics) beside `config.json` so that `export` can write a converted file.
+    """
+    from unimate_jax.model.fingerprint import fingerprint
+    from unimate_jax.train import sharding as shd
+    from unimate_jax.train import task
+    from unimate_jax.train.checkpoint import Checkpointer
+    from unimate_jax.train.loop import TrainResult
+    from unimate_jax.train.metrics import MetricsWriter
+    from unimate_jax.train.optimizer import make_optimizer, make_schedule
+    from unimate_jax.train.state import TrainState, init_state
+    from unimate_jax.train.step import jit_train_step, make_train_step
+
+    if stream == "stdout":
+        stream = sys.stdout
+    model, meta, config = load_init(init_from, config)
+    normalization = check_normalization(model, normalization)
+    tc = config.train
+    if int(tc.steps) < 1:
+        raise FinetuneError(f"train.steps must be >= 1, got {tc.steps}")
+    shd.maybe_initialize_distributed(config.mesh)
+    workdir = pathlib.Path(workdir)
+    pid, nproc = jax.process_index(), jax.process_count()
+    mesh = shd.make_mesh(config.mesh)
+    shd.check_global_batch(int(tc.batch_size), mesh, nproc)
+    text = text if text is not None else text_source(config, text_encoder)
+    clips = load_clips(data_folder(config), model, text, normalization,
+                       stream=sys.stderr if stream is not None else None)
+
+    mc = config.model
+    weights = loss_weights(meta["official_config"])
+    tx, schedule = make_optimizer(tc), make_schedule(tc)
+    _, init_params, _ = task.model_and_loss(config)
+    rng = jax.random.key(int(tc.seed))
+    boxed = jax.eval_shape(lambda k: init_state(init_params, tx, k, boxed=True), rng)
+    rules = shd.logical_rules(config.mesh)
+    state_sh = shd.state_shardings(boxed, mesh, rules)
+    abstract = nn.unbox(boxed)
+    shd.check_divisible(abstract, state_sh)
+    abstract = jax.tree.map(lambda x, s: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=s),
+                            abstract, state_sh)
+    step_rules = rules if config.mesh.get("constrain_activations", False) else ()
+    loss_fn = make_loss_fn(mc, weights)
+
+    if pid == 0:
+        workdir.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(workdir / "config.json",
+                          config.to_json_best_effort(indent=1, sort_keys=True) + "\n")
+        record = {"init_from": str(init_from), "family": model.family, "weights": weights,
+                  "normalization": normalization, "official_config": meta["official_config"],
+                  "stats": {d: {k: np.asarray(v).tolist() for k, v in e.items()}
+                            for d, e in (model.stats or {}).items()}}
+        atomic_write_text(workdir / OFFICIAL_FILE, json.dumps(record, sort_keys=True) + "\n")
+
+    class _Run:  # what run_steps needs: the mesh and the jitted step
+        def __init__(self):
+            self.mesh = mesh
+
+        def step_fn(self, batch, ema_max_decay):
+            return jit_train_step(make_train_step(loss_fn, tx, schedule, ema_max_decay=ema_max_decay),
+                                  state_sh, shd.batch_shardings(batch, mesh), mesh, step_rules)
+
+    ckpt = Checkpointer(workdir, max_to_keep=int(tc.max_to_keep), async_save=bool(tc.async_checkpoint))
+    writer = None
+    try:
+        ckpt.check_fingerprint(fingerprint(mc, abstract.params))
+        start = ckpt.latest_step()
+        steps = int(tc.steps)
+        with jax.set_mesh(mesh):
+            if start is None:
+                params = jax.tree.map(lambda a: jnp.asarray(a, jnp.float32), model.params)
+
+                def fresh(p, k):
+                    _, base = jax.random.split(k)
+                    # The converted weights (EMA by default) start both the params and the EMA.
+                    return TrainState(step=jnp.zeros((), jnp.int32), params=p,
+                                      ema_params=jax.tree.map(jnp.copy, p), opt_state=tx.init(p),
+                                      rng=base)
+                state = jax.jit(fresh, out_shardings=state_sh)(params, rng)
+                start = 0
+            else:
+                state, _ = ckpt.restore(start, abstract)
+            if start >= steps:
+                if pid == 0 and stream is not None:
+                    print(f"checkpoint at step {start} >= train.steps={steps}; nothing to do", file=stream)
+                return TrainResult(state, start, start, {}, str(workdir))
+            batches = Batches(clips, int(tc.batch_size), int(tc.seed), mc, process_index=pid,
+                              process_count=nproc, start_step=start)
+            writer = MetricsWriter(workdir, enabled=pid == 0, stream=stream, truncate_after=start)
+            if pid == 0 and stream is not None:
+                print(f"fine-tuning {model.family} from {init_from} on {len(clips)} clips"
+                      + (f", resuming from step {start}" if start else ""), file=stream, flush=True)
+            state, last = _run_steps(config, _Run(), state, batches, start, steps, ckpt, writer)
+        return TrainResult(state, steps, start, last, str(workdir))
+    finally:
+        if writer is not None:
+            writer.close()
+        ckpt.close()
+
+
+def _run_steps(config, run, state, batches, start, steps, ckpt, writer):
+    """`loop.run_steps` for dict batches (it reads `batch.motion` and validates `Batch`es)."""
+    from unimate_jax.train import sharding as shd
+    from unimate_jax.train.loop import NonFiniteError
+
+    tc = config.train
+    fn, pending, last_metrics = None, [], {}
+    last_time, last_logged, tokens = time.perf_counter(), start, 0
+    for step in range(start, steps):
+        batch = shd.global_batch_from_local(next(batches), run.mesh)
+        if fn is None:
+            fn = run.step_fn(batch, float(tc.ema_max_decay))
+        state, metrics = fn(state, batch)
+        pending.append((step, metrics))
+        b, j, _, t = batch["x1"].shape
+        tokens += b * (t + 1) * j
+        done = step + 1
+        log = done % tc.log_every == 0 or done == steps
+        save = done % tc.checkpoint_every == 0 or done == steps
+        if not (log or save):
+            continue
+        host = [{k: v.item() for k, v in m.items()} for m in jax.device_get([m for _, m in pending])]
+        for (s, _), m in zip(pending, host):
+            if not m.pop("finite", True):
+                raise NonFiniteError(
+                    f"non-finite loss or gradients at step {s + 1} (loss {m['loss']}); stopped "
+                    f"without saving, the last checkpoint (step {ckpt.latest_step()}) is intact")
+        now = time.perf_counter()
+        dt, n = max(now - last_time, 1e-9), done - last_logged
+        last_metrics = dict(host[-1], steps_per_s=n / dt, clips_per_s=n * tc.batch_size / dt,
+                            tokens_per_s=tokens / dt)
+        if log:
+            writer.write(done, last_metrics)
+        pending, last_time, last_logged, tokens = [], now, done, 0
+        if save:
+            ckpt.save(done, state, {"step": done}, force=True)
+    return state, last_metrics
+
+
+# ----------------------------------------------------------------------------- export
+def is_official_workdir(workdir) -> bool:
+    return (pathlib.Path(workdir) / OFFICIAL_FILE).is_file()
+
+
+def export(workdir, out, step: int | None = None) -> pathlib.Path:
+    """The EMA params of a fine-tuning workdir as a converted model file (`official.load`s it)."""
+    from unimate_jax.inference.model_file import ModelFileError
+    from unimate_jax.official import model_file
+    from unimate_jax.official.family import model_config
+    from unimate_jax.train.checkpoint import Checkpointer
+    from unimate_jax.train.config import add_sections
+    from unimate_jax.train import sharding as shd
+    from unimate_jax.train import task
+    from unimate_jax.train.optimizer import make_optimizer
+    from unimate_jax.train.state import init_state
+    from unimate_jax.model.fingerprint import fingerprint
+
+    workdir = pathlib.Path(workdir)
+    record = json.loads((workdir / OFFICIAL_FILE).read_text())
+    run_cfg = json.loads((workdir / "config.json").read_text())
+    config = model_config(record["official_config"])
+    add_sections(config, train=run_cfg.get("train"),
+                 mesh={k: v for k, v in (run_cfg.get("mesh") or {}).items() if k != "rules"})
+    config.mesh.shape = (-1, 1, 1)      # export reads on whatever devices are here
+    config.mesh.distributed = False
+    tx = make_optimizer(config.train)
+    _, init_params, _ = task.model_and_loss(config)
+    boxed = jax.eval_shape(lambda k: init_state(init_params, tx, k, boxed=True), jax.random.key(0))
+    mesh = shd.make_mesh(config.mesh)
+    sh = shd.state_shardings(boxed, mesh, shd.logical_rules(config.mesh))
+    abstract = jax.tree.map(lambda x, s: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=s),
+                            nn.unbox(boxed), sh)
+    ckpt = Checkpointer(workdir, async_save=False)
+    try:
+        ckpt.check_fingerprint(fingerprint(config.model, abstract.params))
+        step = ckpt.latest_step() if step is None else int(step)
+        if step is None:
+            raise ModelFileError(f"{workdir} has no checkpoint yet")
+        with jax.set_mesh(mesh):
+            state, _ = ckpt.restore(step, abstract)
+        params = jax.tree.map(np.asarray, jax.device_get(state.ema_params))
+    finally:
+        ckpt.close()
+    tensors = to_state_dict(params, config.model)
+    stats = {d: {k: np.asarray(v, np.float64) for k, v in e.items()} for d, e in record["stats"].items()}
+    return model_file.save(out, tensors, stats, record["official_config"], family=config.family,
+                           weights="ema", step=int(step),
+                           source=f"{workdir.name} step {step} (fine-tuned from "
+                                  f"{pathlib.Path(record['init_from']).name})")
