@@ -14,6 +14,8 @@ it runs) and ours (float32 and bfloat16):
   - the forward at batch 2;
   - one 50-step Euler clip (batch 1 with CFG: 49 guided velocity evaluations; `--quick` times
     `--quick-steps` steps and scales to 49, said in the output);
+  - per Euler row, `step_over_forward_b2`: seconds per guided evaluation over the same side's
+    batch-2 forward (about 1: a guided step is that forward plus elementwise work);
   - one dopri5 clip at the official tolerances (atol 1e-6, rtol 1e-3) with its number of
     guided evaluations (`nfe`) (not in `--quick`: there the Euler row's seconds per guided
     evaluation stand for it, since both sides take the same evaluations; nor the torch bf16
@@ -196,6 +198,12 @@ def run(args) -> dict:
             (_, info), s, r = timed(dop, dtype)
             record(f"{tag}.dopri5_clip", s, r, nfe=info["nfe"], accepted=info["accepted"],
                    rejected=info["rejected"])
+    # A guided step is one batch-2 forward plus elementwise work: a ratio well above 1 means
+    # the sampler adds work per step (or, in single timings, that the machine's load moved).
+    for tag in ("official_f32", "ours_f32", "ours_bf16"):
+        fwd, clip = rows.get(f"{tag}.forward_b2"), rows.get(f"{tag}.euler_clip")
+        if fwd and clip:
+            clip["step_over_forward_b2"] = clip["seconds_per_evaluation"] / fwd["seconds"]
     for what in ("forward_b2", "euler_clip", "dopri5_clip"):
         base = rows.get(f"official_f32.{what}")
         for tag in ("ours_f32", "ours_bf16"):
