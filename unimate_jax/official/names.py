@@ -214,16 +214,22 @@ def _words(name: str) -> str:
     """CamelCase / underscore words mapped through VOCAB (dropped tokens removed)."""
     out = []
     for token in re.split(r"(?=[A-Z])|_", name):
-        if not token:
-            continue
-        base = re.sub(r"\d+$", "", token)
-        value = _vocab(base)
-        if value is not None:
-            if value:
-                out.append(value)
-        elif len(base) > 1:
-            out.append(base)
+        if token:
+            _translate(re.sub(r"\d+$", "", token), out)
     return " ".join(out)
+
+
+def _translate(token: str, words: list, keep: bool = True) -> bool:
+    """Appends `token`'s VOCAB word to `words` (nothing for a dropped token); an unknown token is
+    kept as it is when `keep` and longer than one letter. Returns whether VOCAB knew it."""
+    value = _vocab(token)
+    if value is None:
+        if keep and len(token) > 1:
+            words.append(token)
+        return False
+    if value:
+        words.append(value)
+    return True
 
 
 def _sided(side: str, label: str) -> str:
@@ -288,18 +294,10 @@ def _generic(raw: str) -> str:
             side = side or _SIDES[part]
             continue
         stem = re.sub(r"\d+$", "", part)
-        value = _vocab(stem)
-        if value is not None:
-            if value:
-                words.append(value)
+        if _translate(stem, words, keep=False):
             continue
         for sub in (t for t in re.split(r"(?=[A-Z])", stem) if t):
-            value = _vocab(sub)
-            if value is not None:
-                if value:
-                    words.append(value)
-            elif len(sub) > 1:
-                words.append(sub)
+            _translate(sub, words)
     label = " ".join(words)
     if label in ("", "Bone"):
         return "Bone"
