@@ -168,27 +168,27 @@ _SIDES = {"L": "Left", "l": "Left", "R": "Right", "r": "Right"}
 
 def _vocab(token: str):
     """VOCAB lookup; an all-lower / all-upper token also tries its capitalised form."""
-    value = VOCAB.get(token)
-    if value is None and token and token != token.capitalize():
-        value = VOCAB.get(token.capitalize())
-    return value
+    for key in dict.fromkeys((token, token.capitalize())):
+        if key in VOCAB:
+            return VOCAB[key]
+    return None
 
 
 def _peel_tail(name: str) -> tuple[str, str]:
     """(side, name) after removing stacked trailing counters / side tokens (innermost side wins)."""
-    side = ""
-    while (m := _TRAILING.search(name)):
-        side = _SIDES.get(m.group(1), side)
-        name = name[:m.start()]
-    return side, name
+    side, stem = "", name
+    while (m := _TRAILING.search(stem)):     # anchored at the end: drop the whole match
+        side = _SIDES.get(m[1], side)
+        stem = stem[:-len(m[0])]
+    return side, stem
 
 
 def split_side(name: str) -> tuple[str, str]:
     """("", "Left" or "Right", the rest) from the side markers a raw name may carry."""
     side, name = _peel_tail(name)
     if side:    # a mirrored bone may keep a stale leading side word: the trailing token rules
-        rest = re.sub(r"^(?:Left|Right)(?=[A-Z])|^(?:Left|Right)[_ ]|^[LR][-_]|^[lr]_", "", name)
-        return side, rest or name
+        unsided = re.sub(r"^(?:Left|Right)(?=[A-Z])|^(?:Left|Right)[_ ]|^[LR][-_]|^[lr]_", "", name)
+        return side, unsided if unsided else name
     if re.match(r"^[RL][-_.]", name):
         return _SIDES[name[0]], name[2:]
     if (m := re.match(r"^([RL]) +", name)):
@@ -197,10 +197,11 @@ def split_side(name: str) -> tuple[str, str]:
         return m.group(1).capitalize(), name[m.end():]
     if (m := re.match(r"^(Left|Right)(?=[A-Z])", name)):
         return m.group(1), name[m.end():]
-    if len(name) > 1 and name[0] in "LR" and name[1].isupper():
+    if re.match(r"[LR][A-Z]", name):
         if (m := _SIDE_TOKEN.search(name, 1)):      # an explicit token beats the leading letter
-            rest = (name[:m.start()] + name[m.end():]).strip("._")
-            return _SIDES[m.group(1)], rest or name
+            a, b = m.span()
+            unsided = (name[:a] + name[b:]).strip("._")
+            return _SIDES[m[1]], unsided if unsided else name
         if _SIDE_LETTER.match(name):
             return _SIDES[name[0]], name[1:]
     if (m := re.search(r"_([LR])_(\d+)$", name)):
@@ -252,10 +253,10 @@ def _japanese(raw: str) -> str:
 
 
 def _with_table(raw: str, prefix: str, table: dict, drop_center=False, skip=()) -> str:
-    name = raw[len(prefix):]
-    if drop_center and name.endswith("_C"):
-        name = name[:-2]
-    side, name = split_side(name)
+    stem = raw[len(prefix):]
+    if drop_center:
+        stem = stem.removesuffix("_C")
+    side, name = split_side(stem)
     if any(s in name for s in skip):
         return ""
     label = table.get(name)
@@ -269,13 +270,11 @@ def _with_table(raw: str, prefix: str, table: dict, drop_center=False, skip=()) 
 def _generic(raw: str) -> str:
     name = _NAMESPACE.sub("", raw) or raw
     name = _BIPED.sub("", name)
-    for prefix in PREFIXES:
-        if name.startswith(prefix):
-            name = name[len(prefix):]
-            break
-    name = name.lstrip("_").strip()
-    if not name:
-        return raw.strip("_")
+    # The first matching rig prefix (in PREFIXES order) goes.
+    name = next((name[len(p):] for p in PREFIXES if name.startswith(p)), name)
+    name = re.sub(r"^_+", "", name).strip()
+    if name == "":          # the name was only a prefix: keep the raw one, minus underscores
+        return raw.lstrip("_").rstrip("_")
     side, name = split_side(name)
     if (m := _FINGER_SEGMENT.match(name)):
         label = _CODE_FINGERS[int(m.group(1)) - 1] + " Finger" + (" End" if m.group(2) == "Tip" else "")
@@ -284,7 +283,7 @@ def _generic(raw: str) -> str:
         label = _CODE_FINGERS[int(m.group(1))] + " Finger" + (" End" if m.group(2) else "")
         return _sided(side, label)
     m = re.match(r"^(.+?)_?(\d+)$", name)
-    base = m.group(1).rstrip("_") if m else name
+    base = name if m is None else m[1].rstrip("_")
     label = _vocab(base)
     if label is not None:
         return "Bone" if label in ("", "Bone") else _sided(side, label)
@@ -304,8 +303,13 @@ def _generic(raw: str) -> str:
     return _sided(side, label).strip() or raw
 
 
+# Rig families recognised by a name prefix, each with its own label table.
+_PREFIX_TABLES = (("NPC_", NPC, {"skip": ("Jiggle",)}), ("Elk", ELK, {}),
+                  ("jt_", JT, {"drop_center": True}))
+
+
 def _dispatch(raw: str) -> str:
-    if not raw or not raw.strip():
+    if raw.strip() == "":
         return raw
     raw = _PARENS.sub("", raw).strip() or raw
     if re.match(r"^Bone\d+$", raw):
@@ -318,14 +322,11 @@ def _dispatch(raw: str) -> str:
         return WHOLE[raw]
     if raw in SABRECAT:
         return SABRECAT[raw]
-    if raw.startswith("Sabrecat"):
+    if raw.startswith("Sabrecat"):      # unlisted Sabrecat bones keep their raw name
         return raw
-    if raw.startswith("NPC_"):
-        return _with_table(raw, "NPC_", NPC, skip=("Jiggle",))
-    if raw.startswith("Elk"):
-        return _with_table(raw, "Elk", ELK)
-    if raw.startswith("jt_"):
-        return _with_table(raw, "jt_", JT, drop_center=True)
+    for prefix, table, options in _PREFIX_TABLES:
+        if raw.startswith(prefix):
+            return _with_table(raw, prefix, table, **options)
     key = re.sub(r"\d+$", "", re.sub(r"^[RL]_", "", raw).lower())
     if key in JAPANESE:
         return _japanese(raw)
