@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import re
+import shutil
 
 import numpy as np
 import pygltflib
@@ -659,7 +660,7 @@ def test_add_animation_reproduces_fk_and_skinning(which, rich_path, tmp_path):
     out = tmp_path / "out.glb"
     assert uio.add_animation(rich_path, out, anim) == "unimate"
     back = load_gltf(out, fps=anim.fps)
-    assert [a.name for a in back.animations] == ["wave", "unimate"]
+    assert [a.name for a in back.animations] == ["unimate", "wave"]  # ours first
     new = _new_clip(back, "unimate")
     assert new.num_frames == anim.num_frames
     assert back.skeleton.names == asset.skeleton.names
@@ -673,7 +674,7 @@ def test_add_animation_reproduces_fk_and_skinning(which, rich_path, tmp_path):
     doc, blob = _glb_parts(out)
     skin = asset.skinning_matrices(anim)
     for k in (0, anim.num_frames - 1):
-        world = _file_world(doc, blob, 1, k)
+        world = _file_world(doc, blob, 0, k)
         expect = np.stack([world[n] @ np.linalg.inv(REST_WORLD[n]) for n in asset.joint_nodes])
         np.testing.assert_allclose(skin[k], expect, atol=1e-5 * scale)
     if which == "wave":  # frame 0 skinned vertices equal glTF's LBS of the source clip
@@ -696,12 +697,12 @@ def test_add_animation_keeps_the_source_document(rich_path, tmp_path):
                 "samplers", "skins", "extensionsUsed"):
         assert doc.get(key) == src.get(key), key
     assert doc["nodes"][0]["extras"] == {"rig": "test"}
-    assert doc["animations"][0] == src["animations"][0]
+    assert doc["animations"][1] == src["animations"][0]
     n_acc, n_view = len(src["accessors"]), len(src["bufferViews"])
     assert doc["accessors"][:n_acc] == src["accessors"] and doc["bufferViews"][:n_view] == src["bufferViews"]
     assert blob[:len(src_blob)] == src_blob  # appended, never moved: every source view reads the same bytes
     assert len(doc["buffers"]) == 1 and doc["buffers"][0]["byteLength"] <= len(blob)
-    ani = doc["animations"][1]
+    ani = doc["animations"][0]
     assert ani["name"] == "walk" and len(doc["animations"]) == 2
     targets = sorted((c["target"]["node"], c["target"]["path"]) for c in ani["channels"])
     assert targets == sorted((int(n), p) for n in asset.joint_nodes for p in ("rotation", "translation"))
@@ -719,10 +720,71 @@ def test_add_animation_unique_name_and_same_path(rich_path, tmp_path):
     uio.add_animation(rich_path, out, _random_pose(asset.skeleton, seed=1))
     assert uio.add_animation(out, out, _random_pose(asset.skeleton, seed=2)) == "unimate_2"
     back = load_gltf(out, fps=24.0)
-    assert [a.name for a in back.animations] == ["wave", "unimate", "unimate_2"]
+    assert [a.name for a in back.animations] == ["unimate_2", "unimate", "wave"]
     assert _rel(kinematics.world_positions(_new_clip(back, "unimate_2")),
                 kinematics.world_positions(_random_pose(asset.skeleton, seed=2))) < 1e-5
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out.glb"]
+
+
+def _sampler_data(path):
+    """{animation name: [(input times, output values) per sampler]} read from the file."""
+    from unimate_jax.io.gltf.document import Document
+
+    doc = Document(path)
+    return {a.name: [(doc.accessor(s.input), doc.accessor(s.output)) for s in a.samplers]
+            for a in doc.gltf.animations or []}
+
+
+def test_add_animation_goes_first_and_replace_drops_the_own_clips(rich_path, tmp_path):
+    asset = load_gltf(rich_path)
+    own = tmp_path / "own.glb"  # an asset with two animations of its own: "run", then "wave"
+    uio.add_animation(rich_path, own, _random_pose(asset.skeleton, seed=11), name="run")
+    anim = _random_pose(asset.skeleton, seed=12)
+    kept, dropped = tmp_path / "kept.glb", tmp_path / "dropped.glb"
+    assert uio.add_animation(own, kept, anim) == "unimate"
+    src, src_blob = _glb_parts(own)
+    doc, blob = _glb_parts(kept)
+    assert [a["name"] for a in doc["animations"]] == ["unimate", "run", "wave"]
+    assert doc["animations"][1:] == src["animations"]  # same JSON, same accessor indices ...
+    assert blob[:len(src_blob)] == src_blob  # ... reading the same bytes
+    old, new = _sampler_data(own), _sampler_data(kept)
+    for name in ("run", "wave"):
+        for (t0, v0), (t1, v1) in zip(old[name], new[name], strict=True):
+            np.testing.assert_array_equal(t0, t1)
+            np.testing.assert_array_equal(v0, v1)
+    back = load_gltf(kept, fps=anim.fps)
+    assert _rel(kinematics.world_positions(back.animations[0]), kinematics.world_positions(anim)) < 1e-5
+
+    assert uio.add_animation(own, dropped, anim, replace=True) == "unimate"
+    doc, blob = _glb_parts(dropped)
+    assert [a["name"] for a in doc["animations"]] == ["unimate"]
+    # No orphans: every accessor is read by a mesh, a skin or our clip, every view by an accessor
+    # or an image; the buffer holds the mesh, skins and texture plus our clip only.
+    used = {a for m in doc["meshes"] for p in m["primitives"] for a in
+            list(p["attributes"].values()) + [p["indices"]]}
+    used |= {s["inverseBindMatrices"] for s in doc["skins"]}
+    used |= {x for s in doc["animations"][0]["samplers"] for x in (s["input"], s["output"])}
+    assert used == set(range(len(doc["accessors"])))
+    views = {a["bufferView"] for a in doc["accessors"]} | {i["bufferView"] for i in doc["images"]}
+    assert views == set(range(len(doc["bufferViews"])))
+    run_bytes = len(src_blob) - len(_glb_parts(rich_path)[1])  # what "run" added to the buffer
+    assert len(blob) < len(_glb_parts(kept)[1]) - 0.9 * run_bytes  # "run" and "wave" are gone
+    png = doc["bufferViews"][doc["images"][0]["bufferView"]]
+    assert blob[png["byteOffset"]:png["byteOffset"] + png["byteLength"]] == _png()
+    back, ref = load_gltf(dropped, fps=anim.fps), load_gltf(own)
+    for key in ("vertices", "faces", "joints", "weights"):
+        np.testing.assert_array_equal(getattr(back, key), getattr(ref, key))
+    np.testing.assert_allclose(back.deform(back.animations[0]), ref.deform(anim), atol=1e-5)
+    # An extension that may index accessors: the clips go, their data stays (valid, unused).
+    doc = json.loads(json.dumps(src))
+    doc["extensionsUsed"] = doc["extensionsUsed"] + ["EXT_mesh_gpu_instancing"]
+    (tmp_path / "ext.bin").write_bytes(src_blob)
+    doc["buffers"] = [{"byteLength": len(src_blob), "uri": "ext.bin"}]
+    (tmp_path / "ext.gltf").write_text(json.dumps(doc))
+    uio.add_animation(tmp_path / "ext.gltf", tmp_path / "ext.glb", anim, replace=True)
+    out, _ = _glb_parts(tmp_path / "ext.glb")
+    assert [a["name"] for a in out["animations"]] == ["unimate"]
+    assert out["accessors"][:len(src["accessors"])] == src["accessors"]
 
 
 @pytest.mark.parametrize("buffer", ["external", "data_uri"])
@@ -759,7 +821,7 @@ def test_add_animation_from_gltf_merges_buffers_and_embeds_images(buffer, rich_p
     np.testing.assert_array_equal(back.faces, asset.faces)
     new = _new_clip(back, "unimate")
     assert _rel(kinematics.world_positions(new), kinematics.world_positions(anim)) < 1e-5
-    wave = load_gltf(out).animations[0]  # the source clip, at the source's 30 fps
+    wave = load_gltf(out).animations[1]  # the source clip, at the source's 30 fps
     assert _rel(kinematics.world_positions(wave),
                 kinematics.world_positions(asset.animations[0])) < 1e-6
 
@@ -834,8 +896,10 @@ def test_load_source_and_save_like(rich_path, tmp_path):
     anim = _random_pose(asset.skeleton, seed=8)
     uio.save_like(tmp_path / "o.glb", anim, asset, source, name="hop")
     back = load_gltf(tmp_path / "o.glb", fps=anim.fps)
-    assert [a.name for a in back.animations] == ["wave", "hop"]  # the user's file, one clip more
-    assert _rel(kinematics.world_positions(back.animations[1]), kinematics.world_positions(anim)) < 1e-5
+    assert [a.name for a in back.animations] == ["hop", "wave"]  # the user's file, ours first
+    assert _rel(kinematics.world_positions(back.animations[0]), kinematics.world_positions(anim)) < 1e-5
+    uio.save_like(tmp_path / "o.glb", anim, asset, source, name="hop", replace=True)
+    assert [a.name for a in load_gltf(tmp_path / "o.glb").animations] == ["hop"]
     uio.save_like(tmp_path / "o.bvh", anim, asset, source)  # glTF rig -> default BVH layout
     assert uio.load_bvh(tmp_path / "o.bvh").skeleton.names == asset.skeleton.names
     with pytest.raises(FormatError, match="cannot write '.fbx'"):
@@ -854,3 +918,35 @@ def test_save_like_bvh_source(tmp_path):
     back = load_gltf(tmp_path / "o.glb")
     assert [a.name for a in back.animations] == ["walk"]
     assert _rel(kinematics.world_positions(back.animations[0]), kinematics.world_positions(clip)) < 1e-5
+
+
+_BLENDER_SCRIPT = """
+import json, sys
+import bpy, numpy
+if not hasattr(numpy, "bool"):  # Blender 3.4's glTF importer uses np.bool, gone in numpy 1.24
+    numpy.bool = bool
+src, out = sys.argv[sys.argv.index("--") + 1:][:2]
+bpy.ops.wm.read_factory_settings(use_empty=True)
+bpy.ops.import_scene.gltf(filepath=src)
+arm = max((o for o in bpy.context.scene.objects if o.type == "ARMATURE"), key=lambda o: len(o.data.bones))
+json.dump({"active": arm.animation_data.action.name, "actions": sorted(a.name for a in bpy.data.actions),
+           "version": bpy.app.version_string}, open(out, "w"))
+"""
+
+
+@pytest.mark.skipif(shutil.which("blender") is None, reason="Blender is not installed")
+def test_blender_makes_the_new_animation_the_active_action(rich_path, tmp_path):
+    import subprocess
+
+    asset = load_gltf(rich_path)
+    own = tmp_path / "own.glb"  # two clips of its own, "run" first
+    uio.add_animation(rich_path, own, _random_pose(asset.skeleton, seed=13), name="run")
+    uio.add_animation(own, tmp_path / "out.glb", _random_pose(asset.skeleton, seed=14), name="ours")
+    (tmp_path / "probe.py").write_text(_BLENDER_SCRIPT)
+    res = subprocess.run(["blender", "-b", "--factory-startup", "--python", tmp_path / "probe.py",
+                          "--", tmp_path / "out.glb", tmp_path / "seen.json"],
+                         capture_output=True, text=True, timeout=300)
+    assert (tmp_path / "seen.json").exists(), res.stdout[-2000:] + res.stderr[-2000:]
+    seen = json.loads((tmp_path / "seen.json").read_text())
+    assert seen["active"].startswith("ours"), seen  # Blender names actions '<animation>_<armature>'
+    assert len(seen["actions"]) == 3 and any(a.startswith("run") for a in seen["actions"]), seen

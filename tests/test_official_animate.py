@@ -353,6 +353,6 @@ def test_glb_in_glb_out_keeps_mesh_and_skin(workspace, tmp_path):
     np.testing.assert_array_equal(after.faces, before.faces)
     np.testing.assert_array_equal(after.joints, before.joints)
     assert len(after.animations) == len(before.animations) + 1
-    anim = after.animations[-1]
+    anim = after.animations[0]  # ours first, the rig's own clip after it
     assert anim.num_frames == 60 and np.isfinite(anim.rotations).all()
     assert np.ptp(anim.rotations, axis=0).max() > 1e-3

@@ -109,3 +109,113 @@ def test_mp4_with_ffmpeg(scene, tmp_path, capfd):
     assert capfd.readouterr() == ("", "")
     assert out.read_bytes()[4:8] == b"ftyp"
     assert [p.name for p in tmp_path.iterdir()] == ["walk.mp4"]
+
+
+# ----------------------------------------------------------------------------- unimate preview
+def _orange(path) -> float:
+    """Fraction of orange pixels (the skinned body: red > green > blue, unlike the blue bones,
+    red joints and grey grid) in a GIF's middle frame."""
+    with Image.open(path) as gif:
+        gif.seek(gif.n_frames // 2)
+        r, g, b = np.moveaxis(np.asarray(gif.convert("RGB"), np.float64), -1, 0)
+    return float(((r - g > 20) & (g - b > 20)).mean())
+
+
+def _cli(*args):
+    """(exit code, stdout, stderr lines) of `unimate ARGS` in this process."""
+    import contextlib
+    import io as stdio
+
+    from unimate_jax.cli import main
+
+    out, err = stdio.StringIO(), stdio.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        rc = main([str(a) for a in args])
+    return rc, out.getvalue(), err.getvalue().strip().splitlines()
+
+
+@pytest.fixture(scope="module")
+def clip_files(scene, tmp_path_factory):
+    """The demo GLB with two clips of its own ("walk" 12 frames first, "still" 8 frames), and
+    the walk as a BVH (no mesh)."""
+    from conftest import DEMO_GLB
+    from unimate_jax import io
+
+    _, walk = scene
+    folder = tmp_path_factory.mktemp("clips")
+    still = walk.replace(rotations=np.repeat(walk.rotations[:1], 8, 0),
+                         root_positions=np.repeat(walk.root_positions[:1], 8, 0), name="still")
+    glb = folder / "fox.glb"
+    io.add_animation(DEMO_GLB, glb, still, name="still")
+    io.add_animation(glb, glb, walk.replace(rotations=walk.rotations[:12],
+                                            root_positions=walk.root_positions[:12]), name="walk")
+    bvh = folder / "walk.bvh"
+    io.save_bvh(bvh, walk.replace(rotations=walk.rotations[:12],
+                                  root_positions=walk.root_positions[:12]))
+    return glb, bvh
+
+
+def test_preview_command_draws_the_first_clip_without_importing_jax(clip_files, tmp_path):
+    import subprocess
+
+    glb, _ = clip_files
+    out = tmp_path / "fox.gif"
+    code = ("import sys; from unimate_jax.cli import main; rc = main(sys.argv[1:]);"
+            "assert 'jax' not in sys.modules, 'preview imported jax'; sys.exit(rc)")
+    res = subprocess.run([sys.executable, "-c", code, "preview", str(glb), "--out", str(out)],
+                         capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    lines = res.stdout.splitlines()
+    assert lines[0] == ("clip: fox.glb animation 'walk': 12 frames at 30 fps (0.40 s), 28 joints, "
+                        "drawn on the mesh of fox.glb (1684 vertices)")
+    assert lines[-1] == f"wrote {out}" and lines[1].startswith("time: load ")
+    with Image.open(out) as gif:
+        assert gif.n_frames == 12  # the first animation (the one that plays), not "still"
+    assert _orange(out) > 0.05
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fox.gif"]
+
+
+def test_preview_command_other_clip_and_bvh_on_a_rig(clip_files, tmp_path):
+    from conftest import DEMO_GLB
+
+    glb, bvh = clip_files
+    rc, out, err = _cli("preview", glb, "--clip", "still", "--out", tmp_path / "still.gif")
+    assert rc == 0, err
+    with Image.open(tmp_path / "still.gif") as gif:
+        assert gif.n_frames == 8
+    rc, out, err = _cli("preview", bvh, "--out", tmp_path / "bones.gif", "--title", "walk")
+    assert rc == 0, err
+    assert "drawn as a skeleton (no mesh; --asset RIG.glb draws one)" in out
+    rc, out, err = _cli("preview", bvh, "--asset", DEMO_GLB, "--out", tmp_path / "mesh.gif")
+    assert rc == 0, err
+    assert "drawn on the mesh of demo_quadruped.glb (1684 vertices)" in out
+    assert _orange(tmp_path / "bones.gif") < 0.01 < 0.05 < _orange(tmp_path / "mesh.gif")
+
+
+def test_preview_command_errors_write_nothing(clip_files, tmp_path, monkeypatch):
+    from conftest import CHICKEN_BVH
+
+    glb, bvh = clip_files
+    bad = tmp_path / "bad.glb"
+    bad.write_bytes(b"not a glb")
+    (tmp_path / "folder.gif").mkdir()
+    cases = [
+        ((tmp_path / "missing.bvh", "--out", tmp_path / "o.gif"), "missing.bvh: no such file"),
+        ((tmp_path, "--out", tmp_path / "o.gif"), "is a folder"),
+        ((bad, "--out", tmp_path / "o.gif"), "bad.glb: not a valid glTF/GLB file"),
+        ((glb, "--out", tmp_path / "o.webm"), r"--out .*o.webm: previews are .gif or .mp4, got '.webm'"),
+        ((glb, "--out", tmp_path / "folder.gif"), "folder.gif is a folder; give a file name"),
+        ((glb, "--out", tmp_path / "no" / "o.gif"), "does not exist"),
+        ((glb, "--clip", "run", "--out", tmp_path / "o.gif"), "no animation 'run'; it has 0: 'walk', 1: 'still'"),
+        ((bvh, "--asset", CHICKEN_BVH, "--out", tmp_path / "o.gif"), "--asset .*Chicken_Walk.bvh: the clip .* is for another rig"),
+        ((glb,), "the following arguments are required: --out"),
+    ]
+    monkeypatch.setattr(preview.shutil, "which", lambda name: None)  # no ffmpeg, even if installed
+    cases.append(((glb, "--out", tmp_path / "o.mp4"), "needs ffmpeg on PATH"))
+    import re
+
+    for args, message in cases:
+        rc, out, err = _cli("preview", *args)
+        assert rc == 2 and len(err) == 1 and err[0].startswith("error: "), (args, err)
+        assert re.search(message, err[0]), (message, err[0])
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.glb", "folder.gif"]

@@ -33,21 +33,23 @@ _ELEVATION = np.radians(20.0)
 _TITLE_FRAC = 0.09  # top strip of the figure that holds the prompt
 _MESH_RGB = np.array([0.82, 0.56, 0.34])
 _LIGHT = np.array([0.45, 0.8, 0.4]) / np.linalg.norm([0.45, 0.8, 0.4])
-_LBS_JIT = None
+_SKIN_BUDGET = 200_000  # frames x vertices skinned at once (~80 MB of blended matrices)
 
 
 class PreviewError(UnimateError, ValueError):
     """A preview that cannot be rendered: bad output type, missing ffmpeg, mismatched asset."""
 
 
-def _lbs_jit():
-    """`kinematics.linear_blend_skinning` under `jax.jit`, built once per process (lazy JAX)."""
-    global _LBS_JIT
-    if _LBS_JIT is None:
-        import jax
-
-        _LBS_JIT = jax.jit(kinematics.linear_blend_skinning)
-    return _LBS_JIT
+def _skin(vertices, joints, weights, world_rot, world_pos, rest) -> np.ndarray:
+    """(T, V, 3) posed vertices: `kinematics.linear_blend_skinning` in numpy, a few frames at a
+    time so long clips of large meshes stay in memory. numpy, not a jitted JAX function: a
+    preview of an existing clip (`unimate preview`) never imports JAX, and for a 60-frame clip
+    of a few thousand vertices numpy is faster than compiling."""
+    step = max(1, _SKIN_BUDGET // max(1, len(vertices)))
+    return np.concatenate([
+        kinematics.linear_blend_skinning(vertices, joints, weights, world_rot[i:i + step],
+                                         world_pos[i:i + step], rest)
+        for i in range(0, world_rot.shape[0], step)])
 
 
 def _nice_step(x: float) -> float:
@@ -90,15 +92,12 @@ class _Scene:
                 faces = faces[np.unique(np.linspace(0, len(faces) - 1, max_faces).round().astype(np.int64))]
             used, faces = np.unique(faces, return_inverse=True)
             self.faces = faces.reshape(-1, 3)
-            import jax.numpy as jnp
-
             w = asset.weights[used]
             total = w.sum(1, keepdims=True)
             # Normalised rows; unskinned vertices follow the root (as save_gltf binds them).
             w = np.where(total > 0, w / np.where(total > 0, total, 1.0), [1.0, 0.0, 0.0, 0.0])
             jt = np.where(total > 0, asset.joints[used], 0)
-            args = (asset.vertices[used], jt, w, world_rot, world_pos, rest)
-            self.mesh = np.asarray(_lbs_jit()(*(jnp.asarray(a) for a in args)), np.float64)
+            self.mesh = _skin(asset.vertices[used], jt, w, world_rot, world_pos, rest)
             rest_points.append(asset.vertices[used])
         # The floor: the rest pose's lowest point, or the clip's where that is lower (a BVH rest
         # pose, a T-pose or a flat pose, need not stand where the motion's feet are).
@@ -242,6 +241,23 @@ def _umask() -> int:
     return mask
 
 
+def check_output(path) -> str:
+    """The preview format of `path` ('.gif' or '.mp4'), checked before any work is done.
+
+    Raises PreviewError for another suffix and for .mp4 without `ffmpeg` on PATH (the check
+    `render_preview` makes; commands call it before they load or sample anything)."""
+    from matplotlib import rcParams
+
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in (".gif", ".mp4"):
+        raise PreviewError(f"{path}: previews are .gif or .mp4, got {path.suffix or '(none)'!r}")
+    if suffix == ".mp4" and shutil.which(rcParams["animation.ffmpeg_path"]) is None:
+        raise PreviewError(f"{path}: writing .mp4 needs ffmpeg on PATH; install ffmpeg "
+                           "(apt-get install ffmpeg) or write a .gif instead")
+    return suffix
+
+
 def render_preview(path, animation, asset=None, *, title: str | None = None,
                    fps: float | None = None, max_faces: int = 4000) -> Path:
     """Renders the clip to a .gif (Pillow) or .mp4 (ffmpeg) movie at 320 x 320 px.
@@ -251,7 +267,7 @@ def render_preview(path, animation, asset=None, *, title: str | None = None,
         any previous file untouched.
       animation: the clip (`Animation`), T frames.
       asset: optional `RiggedAsset` on the same skeleton; its mesh (at most `max_faces`
-        triangles, an even subset of larger meshes) is skinned with the jitted LBS.
+        triangles, an even subset of larger meshes) is skinned by linear blend skinning.
       title: the line above the picture (the prompt); default the animation's name.
       fps: playback rate (default the animation's).
     Returns:
@@ -259,20 +275,14 @@ def render_preview(path, animation, asset=None, *, title: str | None = None,
     Raises:
       PreviewError for another suffix, .mp4 without `ffmpeg` on PATH, or a mismatched asset.
     """
-    from matplotlib import rcParams
     from matplotlib.animation import FFMpegWriter, PillowWriter
 
     path = Path(path)
-    suffix = path.suffix.lower()
-    if suffix not in (".gif", ".mp4"):
-        raise PreviewError(f"{path}: previews are .gif or .mp4, got {path.suffix or '(none)'!r}")
+    suffix = check_output(path)
     fps = float(animation.fps if fps is None else fps)
     if not (np.isfinite(fps) and fps > 0):
         raise PreviewError(f"fps must be positive, got {fps}")
     if suffix == ".mp4":
-        if shutil.which(rcParams["animation.ffmpeg_path"]) is None:
-            raise PreviewError(f"{path}: writing .mp4 needs ffmpeg on PATH; install ffmpeg "
-                               "(apt-get install ffmpeg) or write a .gif instead")
         writer = FFMpegWriter(fps=fps, codec="libx264", extra_args=["-pix_fmt", "yuv420p"])
     else:
         writer = PillowWriter(fps=fps)

@@ -88,8 +88,8 @@ def rest_clip(rig, frames: int) -> Animation:
 def load_motion(source, clip=None, what: str = "motion") -> Animation:
     """An `Animation` from a path (.bvh/.glb/.gltf/.fbx), an `io.RiggedAsset` or an `Animation`.
 
-    clip: for files with several animations, a name or an index (default the last one, the
-    one `unimate animate` appends)."""
+    clip: for files with several animations, a name or an index (default the first one: the
+    one `unimate animate` writes, which Blender activates and viewers play)."""
     from unimate_jax import io
 
     if isinstance(source, Animation):
@@ -100,7 +100,7 @@ def load_motion(source, clip=None, what: str = "motion") -> Animation:
     if not anims:
         raise ApplicationError(f"{label}: has no animation to take the {what} from")
     if clip is None:
-        return anims[-1]
+        return anims[0]
     names = [a.name for a in anims]
     if str(clip) in names:
         return anims[names.index(str(clip))]

@@ -167,7 +167,7 @@ def score(split: Split, pairs: Sequence[EvalPair], paths: Sequence[Path], classi
     contexts: dict[str, _RigContext] = {}
     for pair, path in zip(pairs, paths):
         rig = split.rigs[pair.rig]
-        anim = io.load_bvh(path) if path.suffix.lower() == ".bvh" else io.load(path).animations[-1]
+        anim = io.load_bvh(path) if path.suffix.lower() == ".bvh" else io.load(path).animations[0]
         if rig.name not in contexts:
             contexts[rig.name] = _rig_context(anim.skeleton)
         records[rig.name].append(analyse_clip(anim, contexts[rig.name], rig.name, rig.prompts[pair.prompt],

@@ -71,11 +71,13 @@ def load_source(path: str | os.PathLike) -> tuple[RiggedAsset, Path]:
 
 
 def save_like(path: str | os.PathLike, animation, asset: RiggedAsset,
-              source: str | os.PathLike | None, name: str = "unimate") -> None:
+              source: str | os.PathLike | None, name: str = "unimate",
+              replace: bool = False) -> None:
     """Writes `animation` (on `asset.skeleton`) in the form of the user's input, by `path`'s suffix.
 
-    .glb: a glTF/GLB source is handed back whole with one more animation (`add_animation`); a BVH
-    source (no mesh) or none gets `save_gltf`. .bvh: a BVH source's layout (names, hierarchy,
+    .glb: a glTF/GLB source is handed back whole with one more animation, placed first (the one
+    Blender activates and viewers play) and the source's own animations after it, or dropped
+    with `replace=True` (`add_animation`); a BVH source (no mesh) or none gets `save_gltf`. .bvh: a BVH source's layout (names, hierarchy,
     OFFSETs, End Sites, channels) is kept (`read_layout` + `save_bvh`); otherwise the default
     layout. Other suffixes raise FormatError.
     """
@@ -84,7 +86,7 @@ def save_like(path: str | os.PathLike, animation, asset: RiggedAsset,
     suffix = path.suffix.lower()
     if suffix == ".glb":
         if kind in (".glb", ".gltf"):
-            add_animation(source, path, animation, name=name)
+            add_animation(source, path, animation, name=name, replace=replace)
         else:
             save_gltf(path, asset, animation.replace(name=name))
     elif suffix == ".bvh":

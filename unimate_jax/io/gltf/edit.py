@@ -1,6 +1,7 @@
 """Editing the user's own glTF / GLB: `add_animation` hands the document back as GLB with one
-more animation (the reading convention inverted onto the original node graph); meshes, skins,
-materials, images and node names are kept."""
+more animation, placed first (the reading convention inverted onto the original node graph);
+meshes, skins, materials, images and node names are kept, and the asset's own animations follow
+ours (or are dropped with `replace=True`)."""
 from __future__ import annotations
 
 import json
@@ -26,11 +27,15 @@ _MIME = {".png": "image/png", ".jpg": "image/jpeg", ".jpeg": "image/jpeg", ".web
 
 
 def add_animation(src_path: str | os.PathLike, out_path: str | os.PathLike, animation: Animation,
-                  name: str = "unimate") -> str:
-    """Writes the source glTF/GLB again as GLB with one more animation; nothing else changes.
+                  name: str = "unimate", replace: bool = False) -> str:
+    """Writes the source glTF/GLB again as GLB with one more animation, the first one.
 
+    The new animation is `animations[0]`: the one Blender's importer makes the armature's active
+    action and glTF viewers play by default; the asset's own animations follow it unchanged
+    (same accessors, same bytes), or are dropped with `replace=True` together with the accessors
+    and bufferViews only they used (`_drop_animations`).
     Meshes, materials, textures, skins, inverse bind matrices, node names and rest TRS, scenes,
-    extensions, extras and existing animations are kept as they are. The new clip's keyframe
+    extensions and extras are kept as they are. The new clip's keyframe
     times and outputs are appended to the binary buffer (external and data-URI buffers of a
     .gltf are merged into the GLB's one buffer, and external image files are embedded, so the
     output is self-contained). The new animation drives the joint nodes of the skeleton that
@@ -51,7 +56,8 @@ def add_animation(src_path: str | os.PathLike, out_path: str | os.PathLike, anim
       out_path: output path; must end in .glb (may equal `src_path`).
       animation: clip on `load_gltf(src_path).skeleton` (same joints, same BFS order), in the
         loader's rest-relative convention.
-      name: animation name; `_2`, `_3`, ... is appended when the source already uses it.
+      name: animation name; `_2`, `_3`, ... is appended when a kept animation already uses it.
+      replace: drop the source's own animations (default: keep them after the new one).
     Returns:
       The name the new animation was given.
     Raises:
@@ -63,18 +69,18 @@ def add_animation(src_path: str | os.PathLike, out_path: str | os.PathLike, anim
     doc = Document(src)
     try:
         asset, graph, bind = read_document(doc, animation.fps, animations=False)
-        gltf, blob = _with_animation(doc, graph, asset, bind, animation, name)
+        gltf, blob = _with_animation(doc, graph, asset, bind, animation, name, replace)
     except GLTFError:
         raise
     except (TypeError, KeyError, IndexError, AttributeError, ValueError) as e:
         raise GLTFError(f"{src}: malformed glTF ({type(e).__name__}: {e})") from None
     text = json.dumps(gltf, separators=(",", ":"), ensure_ascii=False).encode("utf-8")
     atomic_write_bytes(out, glb_container(text, bytes(blob)))
-    return gltf["animations"][-1]["name"]
+    return gltf["animations"][0]["name"]
 
 
 def _with_animation(doc: Document, graph: NodeGraph, asset: RiggedAsset, bind: np.ndarray,
-                    animation: Animation, name: str) -> tuple[dict, bytearray]:
+                    animation: Animation, name: str, replace: bool = False) -> tuple[dict, bytearray]:
     """(new JSON, new binary buffer) of `add_animation`."""
     skel = asset.skeleton
     got = animation.skeleton
@@ -109,6 +115,8 @@ def _with_animation(doc: Document, graph: NodeGraph, asset: RiggedAsset, bind: n
     quat[1:] *= np.cumprod(np.where(dots < 0, -1.0, 1.0), axis=0)[..., None]
 
     blob = _merge_buffers(doc, gltf)
+    if replace:
+        blob = _drop_animations(gltf, blob)
     views = gltf.setdefault("bufferViews", [])
     accessors = gltf.setdefault("accessors", [])
 
@@ -143,7 +151,8 @@ def _with_animation(doc: Document, graph: NodeGraph, asset: RiggedAsset, bind: n
     final, i = name, 2
     while final in taken:
         final, i = f"{name}_{i}", i + 1
-    anims.append({"name": final, "samplers": samplers, "channels": channels})
+    # First: Blender's importer activates animations[0] and viewers play it by default.
+    anims.insert(0, {"name": final, "samplers": samplers, "channels": channels})
     gltf["buffers"][0]["byteLength"] = len(blob)
     return gltf, blob
 
@@ -247,6 +256,78 @@ def _merge_buffers(doc: Document, gltf: dict) -> bytearray:
     first.pop("uri", None)
     gltf["buffers"] = [first]
     return blob
+
+
+# Extensions known to hold no accessor or bufferView indices: with only these in use, the
+# accessors and views of dropped animations can be removed and the others renumbered safely.
+_INDEX_FREE_EXTENSIONS = ("KHR_materials_", "KHR_texture_", "KHR_lights_punctual",
+                          "KHR_mesh_quantization", "EXT_texture_webp", "EXT_texture_avif",
+                          "KHR_xmp_json_ld")
+
+
+def _drop_animations(gltf: dict, blob: bytearray) -> bytearray:
+    """Removes every animation; returns the binary buffer without the data only they used.
+
+    The accessors and bufferViews still referenced (mesh attributes, indices and morph targets,
+    inverse bind matrices, sparse accessors, images) are kept in their order and renumbered,
+    and the buffer is rebuilt from the kept views (each at its old offset modulo 8, so every
+    accessor keeps its alignment). With an extension in use that may point at accessors or
+    views (e.g. EXT_mesh_gpu_instancing), only the animations are removed: their data stays,
+    unreferenced but valid.
+    """
+    gltf.pop("animations", None)
+    used_ext = gltf.get("extensionsUsed") or []
+    if any(not e.startswith(_INDEX_FREE_EXTENSIONS) for e in used_ext):
+        return blob
+    accessors, views = gltf.get("accessors") or [], gltf.get("bufferViews") or []
+    prims = [p for m in gltf.get("meshes") or [] for p in m.get("primitives") or []]
+    keep_acc = set()
+    for prim in prims:
+        keep_acc.update((prim.get("attributes") or {}).values())
+        keep_acc.update(v for t in prim.get("targets") or [] for v in t.values())
+        if prim.get("indices") is not None:
+            keep_acc.add(prim["indices"])
+    keep_acc.update(s["inverseBindMatrices"] for s in gltf.get("skins") or []
+                    if s.get("inverseBindMatrices") is not None)
+    acc_map = {old: new for new, old in enumerate(sorted(keep_acc))}
+    keep_view = {img["bufferView"] for img in gltf.get("images") or [] if "bufferView" in img}
+    for a in keep_acc:
+        acc = accessors[a]
+        sparse = acc.get("sparse") or {}
+        keep_view.update(x["bufferView"] for x in (acc, sparse.get("indices") or {},
+                                                    sparse.get("values") or {}) if "bufferView" in x)
+    view_map = {old: new for new, old in enumerate(sorted(keep_view))}
+
+    new_blob = bytearray()
+    for old in sorted(keep_view):
+        v = views[old]
+        start = v.get("byteOffset", 0)
+        new_blob.extend(b"\0" * ((start - len(new_blob)) % 8))
+        v["byteOffset"] = len(new_blob)
+        new_blob.extend(blob[start:start + v["byteLength"]])
+    gltf["bufferViews"] = [views[i] for i in sorted(keep_view)]
+    gltf["accessors"] = [accessors[i] for i in sorted(keep_acc)]
+    for acc in gltf["accessors"]:
+        sparse = acc.get("sparse") or {}
+        for x in (acc, sparse.get("indices") or {}, sparse.get("values") or {}):
+            if "bufferView" in x:
+                x["bufferView"] = view_map[x["bufferView"]]
+    for img in gltf.get("images") or []:
+        if "bufferView" in img:
+            img["bufferView"] = view_map[img["bufferView"]]
+    for prim in prims:
+        attrs = prim.get("attributes") or {}
+        for key in attrs:
+            attrs[key] = acc_map[attrs[key]]
+        for t in prim.get("targets") or []:
+            for key in t:
+                t[key] = acc_map[t[key]]
+        if prim.get("indices") is not None:
+            prim["indices"] = acc_map[prim["indices"]]
+    for skin in gltf.get("skins") or []:
+        if skin.get("inverseBindMatrices") is not None:
+            skin["inverseBindMatrices"] = acc_map[skin["inverseBindMatrices"]]
+    return new_blob
 
 
 def _embed_images(doc: Document, gltf: dict, add_view) -> None:
