@@ -176,33 +176,146 @@ def test_bad_input_is_one_error_line_and_keeps_existing_outputs(capsys, tiny_mod
     assert expected[case].lower() in lines[0].lower(), lines[0]
 
 
-def test_sample_batches_resumes_and_reports_throughput(capsys, tiny_model, tmp_path):
+def _animation_names(path):
+    return [a.get("name") for a in _json(path).get("animations", [])]
+
+
+def test_sample_batches_resumes_by_key_and_names_its_prompts(capsys, tiny_model, tmp_path):
     pairs = tmp_path / "pairs.jsonl"
     rows = [{"asset": str(DEMO_GLB), "prompt": "walks forward", "seed": 0, "frames": 8},
             {"asset": str(CHICKEN_BVH), "prompt": "jumps", "seed": 1, "frames": 8},
             {"asset": str(DEMO_GLB), "prompt": "stands still", "seed": 2, "frames": 8}]
     pairs.write_text("\n".join(json.dumps(r) for r in rows) + "\n")
-    args = ("sample", "--pairs", pairs, "--out", tmp_path / "out", "--checkpoint", tiny_model,
+    out = tmp_path / "out"
+    args = ("sample", "--pairs", pairs, "--out", out, "--checkpoint", tiny_model,
             "--steps", 2, "--batch-size", 2)
     rc, stdout, err = run(capsys, *args)
     assert rc == 0, err
-    files = sorted(p.name for p in (tmp_path / "out").iterdir())
-    assert files == ["00000_demo_quadruped.glb", "00001_Chicken_Walk.bvh", "00002_demo_quadruped.glb"]
+    files = ["00000_demo_quadruped.glb", "00001_Chicken_Walk.bvh", "00002_demo_quadruped.glb"]
+    assert sorted(p.name for p in out.iterdir()) == sorted(files + [f + ".json" for f in files])
     assert "clips/s" in stdout
-    first = (tmp_path / "out" / files[1]).read_bytes()
-    (tmp_path / "out" / files[0]).unlink()
+    # Each output names its prompt: the GLB animation (first, the one that plays) and the sidecar.
+    assert "walks forward" in _animation_names(out / files[0])
+    side = [json.loads((out / (f + ".json")).read_text()) for f in files]
+    for rec, row, name in zip(side, rows, files):
+        assert (rec["prompt"], rec["seed"], rec["frames"], rec["output"]) == \
+            (row["prompt"], row["seed"], 8, name)
+        assert rec["asset"] == row["asset"] and rec["model"]["hash"].startswith("sha256:")
+        assert rec["options"] == {"steps": 2} and rec["pairs"].endswith("pairs.jsonl:%d" % (files.index(name) + 1))
+    assert len({rec["key"] for rec in side}) == 3
+    first = {f: (out / f).read_bytes() for f in files}
+
+    # A changed prompt re-samples exactly that line (not "3 already done").
+    rows[1]["prompt"] = "runs in a circle"
+    pairs.write_text("\n".join(json.dumps(r) for r in rows) + "\n")
+    rc, stdout, err = run(capsys, *args)
+    assert rc == 0 and "3 pairs, 2 already done, 1 to sample" in stdout, (stdout, err)
+    assert (out / files[0]).read_bytes() == first[files[0]]
+    assert (out / files[1]).read_bytes() != first[files[1]]
+    assert json.loads((out / (files[1] + ".json")).read_text())["prompt"] == "runs in a circle"
+    # An option that changes the output (--cfg) is part of the key too; a missing or foreign
+    # sidecar means "not done"; --batch-size is not in the key.
+    rc, stdout, _ = run(capsys, *args[:-1], 3)
+    assert rc == 0 and "3 already done, 0 to sample" in stdout
+    (out / (files[0] + ".json")).unlink()
     rc, stdout, _ = run(capsys, *args)
     assert rc == 0 and "2 already done, 1 to sample" in stdout
-    assert (tmp_path / "out" / files[1]).read_bytes() == first
-    # The resumed clip equals the one of the uninterrupted run, although its batch changed.
-    assert len(io.load_gltf(tmp_path / "out" / files[0]).animations) == 1 + len(io.load_gltf(DEMO_GLB).animations)
+    # The re-sampled clip equals the one of the first run, although its batch changed.
+    (tmp_path / "first.glb").write_bytes(first[files[0]])
+    again, before = io.load_gltf(out / files[0]), io.load_gltf(tmp_path / "first.glb")
+    assert len(again.animations) == 1 + len(io.load_gltf(DEMO_GLB).animations)
+    for a, b in zip(again.animations, before.animations):
+        np.testing.assert_allclose(a.rotations, b.rotations, atol=1e-4)
 
 
-def test_sample_bad_pairs_file(capsys, tiny_model, tmp_path):
+def test_sample_resume_key_parts():
+    """The key changes with each thing that makes a clip, and only with those (numpy only)."""
+    from unimate_jax.inference.batch import asset_digest, model_identity, pair_key
+
+    base = dict(asset_hash=asset_digest(DEMO_GLB), prompt="walks", seed=0, frames=None,
+                model_hash=model_identity(None)["hash"], options={"steps": None, "foot_lock": False})
+    key = pair_key(**base)
+    assert pair_key(**{**base, "prompt": " walks "}) == key  # the model reads the stripped prompt
+    assert pair_key(**{**base, "options": {}}) == key        # options at their default drop out
+    for change in ({"asset_hash": asset_digest(CHICKEN_BVH)}, {"prompt": "runs"}, {"seed": 1},
+                   {"frames": 60}, {"model_hash": "sha256:0"}, {"options": {"foot_lock": True}},
+                   {"options": {"cfg": 0.0}}, {"options": {"steps": 10}}):
+        assert pair_key(**{**base, **change}) != key, change
+
+
+def _pairs_line(case, tmp_path):
+    good = {"asset": str(DEMO_GLB), "prompt": "walks", "seed": 0, "frames": 8}
+    bad = {"empty_prompt": {**good, "prompt": "  "}, "frames_zero": {**good, "frames": 0},
+           "frames_text": {**good, "frames": "8"}, "frames_fraction": {**good, "frames": 7.5},
+           "seed_bool": {**good, "seed": True}, "missing_asset": {**good, "asset": "gone.glb"},
+           "typo_field": {k if k != "prompt" else "promt": v for k, v in good.items()},
+           "prompt_number": {**good, "prompt": 3}, "not_object": [1, 2]}
+    text = {"not_json": "{'asset': 'x'}"}.get(case) or json.dumps(bad[case])
+    return json.dumps(good) + "\n\n" + text + "\n"  # line 3: blank lines count
+
+
+@pytest.mark.parametrize("case, message", [
+    ("empty_prompt", "empty prompt"), ("frames_zero", "frames must be >= 2, got 0"),
+    ("frames_text", 'frames must be an integer, got "8"'), ("frames_fraction", "got 7.5"),
+    ("seed_bool", "seed must be an integer, got true"), ("missing_asset", "asset not found"),
+    ("typo_field", "unknown field 'promt' (did you mean 'prompt'?)"),
+    ("prompt_number", "prompt must be a string"), ("not_object", "expected a JSON object"),
+    ("not_json", "not JSON")])
+def test_sample_bad_pairs_line_names_its_line_before_any_work(capsys, tmp_path, case, message):
+    """No model (the checkpoint does not even exist), no progress bar, no output folder."""
     pairs = tmp_path / "pairs.jsonl"
-    pairs.write_text('{"asset": "x.glb", "prompt": "walks"}\nnot json\n')
-    rc, _, err = run(capsys, "sample", "--pairs", pairs, "--out", tmp_path / "o", "--checkpoint", tiny_model)
-    assert rc == 2 and "asset not found" in err
-    pairs.write_text(json.dumps({"asset": str(DEMO_GLB), "prompt": "walks"}) + "\nnot json\n")
-    rc, _, err = run(capsys, "sample", "--pairs", pairs, "--out", tmp_path / "o", "--checkpoint", tiny_model)
-    assert rc == 2 and "pairs.jsonl:2: not JSON" in err
+    pairs.write_text(_pairs_line(case, tmp_path))
+    rc, stdout, err = run(capsys, "sample", "--pairs", pairs, "--out", tmp_path / "o",
+                          "--checkpoint", tmp_path / "nope.npz")
+    lines = err.strip().splitlines()
+    assert rc == 2 and len(lines) == 1 and lines[0].startswith(f"error: {pairs}:3: "), lines
+    assert message in lines[0], lines
+    assert not (tmp_path / "o").exists() and stdout == ""
+
+
+def test_sample_model_checks_name_the_line_before_the_folder(capsys, tiny_model, tmp_path):
+    """What the model decides (frame range) is checked once it loads, before any output; a
+    relative asset path is read from the JSONL's folder (not the working directory)."""
+    import shutil
+
+    (tmp_path / "sub").mkdir()
+    shutil.copy(CHICKEN_BVH, tmp_path / "sub" / "c.bvh")
+    pairs = tmp_path / "sub" / "pairs.jsonl"
+    pairs.write_text(json.dumps({"asset": "c.bvh", "prompt": "walks", "frames": 8}) + "\n"
+                     + json.dumps({"asset": str(DEMO_GLB), "prompt": "hops", "frames": 999}) + "\n")
+    rc, stdout, err = run(capsys, "sample", "--pairs", pairs, "--out", tmp_path / "o",
+                          "--checkpoint", tiny_model)
+    lines = [line for line in err.splitlines() if line.startswith("error:")]
+    assert rc == 2 and len(lines) == 1, err
+    assert lines[0].startswith(f"error: {pairs}:2: frames must be in [2, 32]"), lines
+    assert "2 pairs, 0 already done, 2 to sample" in stdout and "sample:" not in err  # no bar
+    assert not (tmp_path / "o").exists()
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    rc, _, err = run(capsys, "sample", "--pairs", pairs, "--out", blocker / "o", "--checkpoint", tiny_model)
+    assert rc == 2 and "is a file, so the folder cannot be made" in err
+
+
+@pytest.mark.parametrize("command", ["animate", "inbetween"])
+def test_mp4_preview_without_ffmpeg_fails_before_the_model_loads(capsys, tmp_path, monkeypatch, command):
+    """No ffmpeg on PATH: one error line naming it, before the (missing) checkpoint is read."""
+    monkeypatch.setenv("PATH", str(tmp_path))  # an empty PATH: no ffmpeg, wherever it is installed
+    extra = ["--from", CHICKEN_BVH, "--at", "0,7"] if command == "inbetween" else []
+    rc, stdout, err = run(capsys, command, "--asset", CHICKEN_BVH, "--prompt", "walks", *extra,
+                          "--out", tmp_path / "x.bvh", "--preview", tmp_path / "x.mp4",
+                          "--checkpoint", tmp_path / "nope.npz")
+    lines = err.strip().splitlines()
+    assert rc == 2 and len(lines) == 1 and "needs ffmpeg" in lines[0] and "x.mp4" in lines[0], lines
+    assert not (tmp_path / "x.bvh").exists() and not (tmp_path / "x.mp4").exists()
+
+
+@pytest.mark.parametrize("flag", ["--out", "--preview"])
+def test_an_existing_folder_where_a_file_is_expected(capsys, tmp_path, flag):
+    folder = tmp_path / "renders"
+    folder.mkdir()
+    files = {"--out": tmp_path / "x.bvh", "--preview": tmp_path / "x.gif"}
+    files[flag] = folder
+    rc, _, err = run(capsys, "animate", "--asset", CHICKEN_BVH, "--prompt", "walks", "--out", files["--out"],
+                     "--preview", files["--preview"], "--checkpoint", tmp_path / "nope.npz")
+    lines = err.strip().splitlines()
+    assert rc == 2 and len(lines) == 1 and lines[0].startswith(f"error: {flag} {folder} is a folder; "), lines

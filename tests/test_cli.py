@@ -162,12 +162,31 @@ def test_multi_word_flags_are_kebab_case_only():
     new = parser.parse_args(base + ["--coordinator-address", "h:1", "--num-processes", "2", "--process-id", "1"])
     assert (new.coordinator_address, new.num_processes, new.process_id) == ("h:1", 2, 1)
     rc, lines, _ = _main_one_line(["train", *base, "--num_processes", "2"])
-    assert rc == 2 and len(lines) == 1 and "unrecognized arguments: --num_processes 2" in lines[0], lines
+    assert rc == 2 and len(lines) == 1, lines
+    assert "unrecognized argument --num_processes (did you mean --num-processes?)" in lines[0], lines
     # every multi-word flag of every `unimate` command is kebab-case, with no other spelling
     from unimate_jax.cli import COMMANDS, command
     for name in COMMANDS:
         for flags in _long_flags(command(name)):
             assert all("_" not in flag for flag in flags), f"unimate {name}: {flags}"
+
+
+def test_unknown_flags_are_named_with_the_nearest_valid_one():
+    """`--promt walks`: the typo and its fix, not "the following arguments are required:
+    --prompt"; on every command, for a misspelt flag of its own (two inner letters swapped)."""
+    rc, lines, _ = _main_one_line(["animate", "--asset", ASSET, "--promt", "walks", "--out", "x.bvh"])
+    assert rc == 2 and lines == ["error: unimate animate: unrecognized argument --promt (did you "
+                                 "mean --prompt?) (see unimate animate --help)"], lines
+    rc, lines, _ = _main_one_line(["animat", "--help"])
+    assert rc == 2 and lines[0].startswith("error: unknown command 'animat' (did you mean 'animate'?)")
+    from unimate_jax.cli import COMMANDS, command
+    for name in COMMANDS:
+        flag = max((f for flags in _long_flags(command(name)) for f in flags), key=len)
+        i = next(i for i in range(3, len(flag) - 1) if flag[i] != flag[i + 1])
+        typo = flag[:i] + flag[i + 1] + flag[i] + flag[i + 2:]
+        rc, lines, _ = _main_one_line([name, typo])
+        assert rc == 2 and len(lines) == 1, (name, lines)
+        assert f"unrecognized argument {typo} (did you mean {flag}?)" in lines[0], (name, lines)
 
 
 def _long_flags(main):

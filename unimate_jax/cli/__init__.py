@@ -25,6 +25,7 @@ COMMANDS = {
     "evaluate": ("unimate_jax.cli.evaluate:main", "evaluate a checkpoint on a held-out split (FID, diversity, foot sliding, text consistency)"),
     "export": ("unimate_jax.cli.export:main", "write a training workdir's EMA params + stats + config as one model file"),
     "convert": ("unimate_jax.cli.convert:main", "convert a released UniMate checkpoint (official experiment folder) into one model file"),
+    "preview": ("unimate_jax.cli.preview:main", "render an existing clip (BVH/GLB/glTF/FBX) as a .gif/.mp4, as --preview does"),
     "inspect": ("unimate_jax.cli.inspect:main", "print joints, frames, fps, standardised names and the facing pair of a BVH/GLB file"),
     "model-info": ("unimate_jax.cli.model_info:main", "print the parameter count and forward FLOPs of a model config"),
     "zoo": ("unimate_jax.cli.zoo:main", "generate the procedural skeleton zoo (BVH + captions)"),
@@ -45,8 +46,40 @@ class UsageError(UnimateError):
     """Bad command-line arguments (argparse's complaint, as one line)."""
 
 
-def _raise_usage_error(parser: argparse.ArgumentParser, message: str):
-    raise UsageError(f"{parser.prog}: {message} (see {parser.prog} --help)")
+def unknown_flags(parser: argparse.ArgumentParser, argv) -> list[str]:
+    """The `--flags` of `argv` that `parser` does not know (not an option string, nor a prefix
+    of one, which argparse accepts or reports as ambiguous); a `--` ends the flags."""
+    known = [o for action in parser._actions for o in action.option_strings]
+    out = []
+    for token in argv:
+        if token == "--":
+            break
+        if token.startswith("--"):
+            flag = token.split("=", 1)[0]
+            if not any(o.startswith(flag) for o in known):
+                out.append(flag)
+    return out
+
+
+def _did_you_mean(parser: argparse.ArgumentParser, flag: str) -> str:
+    """`unrecognized argument --promt (did you mean --prompt?)`."""
+    import difflib  # here: `unimate --help` and `inspect` stay lean
+
+    known = [o for action in parser._actions for o in action.option_strings if o.startswith("--")]
+    near = difflib.get_close_matches(flag, known, n=1, cutoff=0.6)
+    return f"unrecognized argument {flag}" + (f" (did you mean {near[0]}?)" if near else "")
+
+
+def _usage_error(argv):
+    """`ArgumentParser.error` for `unimate COMMAND argv`: one line, and an unknown flag named by
+    its spelling with the nearest valid one, even where argparse would first complain about the
+    required flag it was meant to be (`--promt walks`: "required: --prompt")."""
+    def error(parser: argparse.ArgumentParser, message: str):
+        unknown = unknown_flags(parser, argv)
+        if unknown:
+            message = "; ".join(_did_you_mean(parser, flag) for flag in unknown)
+        raise UsageError(f"{parser.prog}: {message} (see {parser.prog} --help)")
+    return error
 
 
 def command(name: str):
@@ -65,12 +98,17 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     name, rest = argv[0], argv[1:]
     if name not in COMMANDS:
-        print(f"error: unknown command {name!r}; choose from {', '.join(COMMANDS)}", file=sys.stderr)
+        import difflib
+
+        near = difflib.get_close_matches(name, COMMANDS, n=1)
+        hint = f" (did you mean {near[0]!r}?)" if near else ""
+        print(f"error: unknown command {name!r}{hint}; choose from {', '.join(COMMANDS)}",
+              file=sys.stderr)
         return 2
     # argparse prints two lines (usage + error) and exits; every subcommand's parser reports a
     # bad argument as one `error:` line with exit code 2 instead.
     default_error = argparse.ArgumentParser.error
-    argparse.ArgumentParser.error = _raise_usage_error
+    argparse.ArgumentParser.error = _usage_error(rest)
     try:
         return command(name)(rest) or 0
     except UnimateError as e:

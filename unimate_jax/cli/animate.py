@@ -42,13 +42,7 @@ def main(argv=None) -> int:
               file=sys.stderr)
     n = applications.animate_outputs(args)
     paths = common.output_paths(out, n)
-    previews = []
-    if args.preview:
-        preview = pathlib.Path(args.preview)
-        if preview.suffix.lower() not in (".gif", ".mp4"):
-            raise common.CommandError(f"--preview {preview}: expected a .gif or .mp4 file")
-        common.check_writable(preview, "--preview")
-        previews = common.output_paths(preview, n)
+    previews = common.check_preview(args.preview, n)  # suffix, folder, ffmpeg for .mp4
 
     if common.is_converted(args.checkpoint):
         return animate_converted(args, src, paths, previews)

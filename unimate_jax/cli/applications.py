@@ -18,7 +18,7 @@ import time
 from unimate_jax import applications as apps
 from unimate_jax import io, joint_groups
 from unimate_jax.cli.common import (CommandError, check_input, check_official_args, check_output,
-                                    check_writable, common_args, is_converted, load_animator,
+                                    check_preview, common_args, is_converted, load_animator,
                                     load_official, output_paths, positive, print_foot_lock,
                                     print_times, sampling_times)
 from unimate_jax.motion import resample
@@ -37,13 +37,7 @@ def _generation_args(p: argparse.ArgumentParser, frames_help: str | None = None)
 
 
 def _check_preview(path, n: int, suffixes=(".gif", ".mp4")) -> list[pathlib.Path]:
-    if not path:
-        return []
-    preview = pathlib.Path(path)
-    if preview.suffix.lower() not in suffixes:
-        raise CommandError(f"--preview {preview}: expected a {' or '.join(suffixes)} file")
-    check_writable(preview, "--preview")
-    return output_paths(preview, n)
+    return check_preview(path, n, suffixes)  # suffix, folder, ffmpeg for .mp4
 
 
 def _prompts(prompts) -> list[str]:
@@ -348,6 +342,9 @@ def transfer_main(argv=None) -> int:
     if args.preview and args.no_preview:
         raise CommandError("--preview and --no-preview cannot be combined")
     preview = None if args.no_preview else pathlib.Path(args.preview or out / "preview.gif")
+    if preview is not None and preview.is_dir():
+        raise CommandError(f"--preview {preview} is a folder; give a file name, e.g. "
+                           f"{preview / 'preview.gif'}")
     if preview is not None and preview.suffix.lower() not in (".gif", ".png"):
         raise CommandError(f"--preview {preview}: expected a .gif or .png file")
     stems = [s.stem for s in srcs]

@@ -45,6 +45,9 @@ def check_writable(path: pathlib.Path, flag: str = "--out") -> pathlib.Path:
 
 def check_output(path: pathlib.Path) -> pathlib.Path:
     """A writable output whose suffix is one we write."""
+    if path.is_dir():
+        raise CommandError(f"--out {path} is a folder; give a file name, e.g. "
+                           f"{path / 'clip.glb'}")
     if path.suffix.lower() not in OUTPUT_SUFFIXES:
         raise CommandError(f"--out {path}: unsupported output type {path.suffix or '(none)'!r}; "
                            f"expected {' or '.join(OUTPUT_SUFFIXES)}")
@@ -52,10 +55,47 @@ def check_output(path: pathlib.Path) -> pathlib.Path:
 
 
 def check_folder(out: pathlib.Path, flag: str = "--out") -> pathlib.Path:
-    """An output folder: absent (created later) or an existing folder."""
+    """An output folder: an existing, writable folder, or one that can be created later (its
+    nearest existing parent is a writable folder)."""
     if out.exists() and not out.is_dir():
         raise CommandError(f"{flag} {out} exists and is not a folder")
+    up = out
+    while not up.exists() and up != up.parent:
+        up = up.parent
+    if up.exists() and not up.is_dir():
+        raise CommandError(f"{flag} {out}: {up} is a file, so the folder cannot be made")
+    if up.exists() and not os.access(up, os.W_OK | os.X_OK):
+        raise CommandError(f"{flag} {out}: folder {up} is not writable")
     return out
+
+
+PREVIEW_SUFFIXES = (".gif", ".mp4")
+
+
+def check_preview(path, n: int = 1, suffixes=PREVIEW_SUFFIXES, flag: str = "--preview"
+                  ) -> list[pathlib.Path]:
+    """The preview files of `n` clips (`output_paths`; [] without `path`), checked before any
+    work: a file name (not a folder) with one of `suffixes` in a writable folder, and ffmpeg on
+    PATH for .mp4. Every command that takes --preview calls this."""
+    if not path:
+        return []
+    preview = pathlib.Path(path)
+    kinds = " or ".join(suffixes)
+    if preview.is_dir():
+        raise CommandError(f"{flag} {preview} is a folder; give a file name, e.g. "
+                           f"{preview / ('preview' + suffixes[0])}")
+    if preview.suffix.lower() not in suffixes:
+        raise CommandError(f"{flag} {preview}: expected a {kinds} file")
+    if preview.suffix.lower() in PREVIEW_SUFFIXES:
+        # ffmpeg for .mp4, found as `render_preview` finds it (`preview.check_output`)
+        from unimate_jax.preview import PreviewError, check_output
+
+        try:
+            check_output(preview)
+        except PreviewError as e:
+            raise CommandError(f"{flag} {e}") from None
+    check_writable(preview, flag)
+    return output_paths(preview, n)
 
 
 def output_paths(out: pathlib.Path, n: int) -> list[pathlib.Path]:
@@ -79,7 +119,12 @@ def positive(kind):
 
 
 def common_args(p: argparse.ArgumentParser) -> None:
-    """--steps, --cfg, --checkpoint, --foot-lock, --precision, --root-trajectory."""
+    """--steps, --cfg, --checkpoint, --foot-lock, --precision, --root-trajectory,
+    --replace-animations."""
+    p.add_argument("--replace-animations", action="store_true",
+                   help="GLB/glTF assets: drop the asset's own animations from the output (default: "
+                        "kept after the new one, which comes first: the one Blender makes active "
+                        "and viewers play)")
     p.add_argument("--steps", type=positive(int), help="Euler steps (default: the model's, 50)")
     p.add_argument("--cfg", type=float, help="classifier-free guidance scale (default: the model's; "
                                              "2 for the bundled model, 3 in configs/paper.py)")

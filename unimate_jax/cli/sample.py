@@ -1,7 +1,11 @@
 """`unimate sample`: one clip per line of a JSONL file of pairs (`inference.batch`).
 
-The pairs and every asset path are checked before JAX loads; the model is loaded only when
-some clip of the output folder is missing.
+Every pairs line (fields, types, prompt, frames, asset path) is checked before JAX loads, each
+error naming `PAIRS:LINE`; the assets are read before the model loads, and what depends on the
+model (frame range, prompt length, joint count) is checked before the output folder is made.
+The model is loaded only when some clip is not done: a clip is done when its output exists and
+its sidecar `<output>.json` holds the key of what made it (asset content, prompt, seed, frames,
+model content, the options below that change the output).
 """
 from __future__ import annotations
 
@@ -9,16 +13,25 @@ import argparse
 import pathlib
 
 from unimate_jax.cli import common
-from unimate_jax.inference.batch import read_pairs, sample_pairs
+from unimate_jax.inference.batch import model_identity, plan, read_pairs, sample_pairs
+
+# The flags that change a clip (besides --steps/--cfg, which sample_pairs adds) and so are part
+# of its resume key; --batch-size never changes a clip.
+KEY_OPTIONS = ("foot_lock", "precision", "root_trajectory", "replace_animations")
+CONVERTED_KEY_OPTIONS = ("normalization", "solver", "face", "text_encoder")
 
 
 def main(argv=None) -> int:
     """`unimate sample --pairs FILE.jsonl --out DIR [options]`."""
     p = argparse.ArgumentParser(prog="unimate sample", description=(
         "Batch sampling for evaluation: one clip per line of a JSONL file "
-        '({"asset": ..., "prompt": ..., "seed": 0, "frames": 60}). Clips of one joint bucket and '
-        "frame count share one compiled sampler; existing outputs are skipped, so an "
-        "interrupted run resumes."))
+        '({"asset": ..., "prompt": ..., "seed": 0, "frames": 60}; a relative asset path is read '
+        "from the JSONL's folder). Clip k goes to OUT/<k:05d>_<asset stem>.glb|.bvh with its "
+        "prompt as the animation name, and a sidecar <output>.json records what made it. Clips "
+        "of one joint bucket and frame count share one compiled sampler. A rerun samples only "
+        "the clips whose output is missing or whose sidecar key (asset content, prompt, seed, "
+        "frames, model, sampling options) differs, so an interrupted run resumes and changed "
+        "lines are re-sampled."))
     p.add_argument("--pairs", required=True, help="JSONL file of pairs")
     p.add_argument("--out", required=True, help="output folder (created)")
     p.add_argument("--batch-size", type=common.positive(int), default=16,
@@ -26,33 +39,38 @@ def main(argv=None) -> int:
     common.common_args(p)
     args = p.parse_args(argv)
 
-    pairs = read_pairs(pathlib.Path(args.pairs))
     out = common.check_folder(pathlib.Path(args.out))
-    if common.is_converted(args.checkpoint):
-        load = converted_loader(args, pairs, out)
+    pairs = read_pairs(pathlib.Path(args.pairs))
+    converted = common.is_converted(args.checkpoint)
+    names = KEY_OPTIONS + (CONVERTED_KEY_OPTIONS if converted else ())
+    options = {name: getattr(args, name, None) for name in names}
+    model = model_identity(args.checkpoint)
+    if converted:
+        load = converted_loader(args, pairs, out, model, options)
     else:
         load = lambda: common.load_animator(args)[0]  # noqa: E731
-    sample_pairs(load, pairs, out, batch_size=args.batch_size, steps=args.steps, cfg=args.cfg)
+    sample_pairs(load, pairs, out, batch_size=args.batch_size, steps=args.steps, cfg=args.cfg,
+                 model=model, options=options)
     return 0
 
 
-def converted_loader(args, pairs, out):
+def converted_loader(args, pairs, out, model, options):
     """The loader of a converted released model: every asset still to sample is checked against
-    the model (joint count, facing, normalization) when it loads, before any clip is sampled.
-    All rigs share the model's slot count, so each batch is one call of one compiled sampler."""
-    from unimate_jax.inference.batch import output_path
-
+    the model (joint count, facing, normalization) when it loads, before the text encoder loads
+    and any clip is sampled. All rigs share the model's slot count, so each batch is one call of
+    one compiled sampler."""
     common.check_official_args(args)
     for pr in pairs:
         if pr.frames not in (None, 60):
-            raise common.CommandError(f"{args.pairs} line {pr.line}: frames {pr.frames}; the "
-                                      "released models generate 60 frames")
+            raise common.CommandError(f"{pr.file}:{pr.line}: frames {pr.frames}; the released "
+                                      "models generate 60 frames")
 
     def load():
         from unimate_jax import io
 
-        todo = {pr.asset for k, pr in enumerate(pairs)
-                if not output_path(out, k, pr.asset).exists()}
+        records = plan(pairs, out, model=model,
+                       options={**options, "steps": args.steps, "cfg": args.cfg})
+        todo = {pairs[r["index"]].asset for r in records if not r["done"]}
         skeletons = []
         for asset in sorted(todo):
             rigged, _ = io.load_source(pathlib.Path(asset))
