@@ -235,9 +235,9 @@ def test_sample_resume_key_parts():
     base = dict(asset_hash=asset_digest(DEMO_GLB), prompt="walks", seed=0, frames=None,
                 model_hash=model_identity(None)["hash"], options={"steps": None, "foot_lock": False})
     key = pair_key(**base)
-    assert pair_key(**{**base, "prompt": " walks "}) == key  # the model reads the stripped prompt
     assert pair_key(**{**base, "options": {}}) == key        # options at their default drop out
     for change in ({"asset_hash": asset_digest(CHICKEN_BVH)}, {"prompt": "runs"}, {"seed": 1},
+                   {"prompt": "walks "},  # as written: a converted model's tokenizer may differ
                    {"frames": 60}, {"model_hash": "sha256:0"}, {"options": {"foot_lock": True}},
                    {"options": {"cfg": 0.0}}, {"options": {"steps": 10}}):
         assert pair_key(**{**base, **change}) != key, change

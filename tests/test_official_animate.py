@@ -230,7 +230,7 @@ def test_sample_batches_converted_rigs(workspace, tmp_path, monkeypatch):
     rc = cli.main(["sample", "--pairs", str(pairs), "--out", str(out), "--checkpoint",
                    str(workspace["models"]["mixamo_f60"]), "--steps", "8", "--batch-size", "2"])
     assert rc == 0
-    written = sorted(out.iterdir())
+    written = sorted(p for p in out.iterdir() if p.suffix != ".json")  # not the sidecars
     assert len(written) == 3
     for path in written:
         src = workspace["rig6"] if "rig6" in path.name else workspace["rig7"]

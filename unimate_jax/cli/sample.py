@@ -40,8 +40,9 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
 
     out = common.check_folder(pathlib.Path(args.out))
-    pairs = read_pairs(pathlib.Path(args.pairs))
     converted = common.is_converted(args.checkpoint)
+    # (an empty prompt is a converted model's unconditional input, and an error for ours)
+    pairs = read_pairs(pathlib.Path(args.pairs), allow_empty_prompt=converted)
     names = KEY_OPTIONS + (CONVERTED_KEY_OPTIONS if converted else ())
     options = {name: getattr(args, name, None) for name in names}
     model = model_identity(args.checkpoint)

@@ -99,7 +99,7 @@ def _integer(value, name: str, least: int | None = None) -> int:
     return int(value)
 
 
-def _parse_row(row, folder: Path) -> tuple[str, str, int, int | None]:
+def _parse_row(row, folder: Path, allow_empty_prompt: bool) -> tuple[str, str, int, int | None]:
     """(asset path, prompt, seed, frames) of one decoded line, or ValueError naming the problem."""
     if not isinstance(row, dict):
         raise ValueError(f"expected a JSON object with {', '.join(map(repr, FIELDS))}, "
@@ -114,7 +114,7 @@ def _parse_row(row, folder: Path) -> tuple[str, str, int, int | None]:
             raise ValueError(f"no {key!r} field")
         if not isinstance(row[key], str):
             raise ValueError(f"{key} must be a string, got {json.dumps(row[key])}")
-    if not row["prompt"].strip():
+    if not row["prompt"].strip() and not allow_empty_prompt:
         raise ValueError(f"empty prompt {row['prompt']!r}: describe the motion, e.g. 'walks forward'")
     seed = _integer(row.get("seed", 0), "seed")
     frames = row.get("frames")
@@ -129,12 +129,13 @@ def _parse_row(row, folder: Path) -> tuple[str, str, int, int | None]:
     return str(asset), row["prompt"], seed, frames
 
 
-def read_pairs(path) -> list[Pair]:
+def read_pairs(path, *, allow_empty_prompt: bool = False) -> list[Pair]:
     """The pairs of a JSONL file: lines of {"asset": str, "prompt": str, "seed": int = 0,
     "frames": int = None} and no other field; blank lines are skipped, relative asset paths are
     read from the file's folder. Every line is checked (JSON, fields, types, a non-empty prompt,
     frames >= 2, an existing asset of a type we read) before any pair is returned; PairsError
-    names `PATH:LINE: problem` for the first bad line."""
+    names `PATH:LINE: problem` for the first bad line. `allow_empty_prompt`: for the converted
+    released models, whose empty caption is their unconditional input."""
     path = Path(path)
     if path.is_dir():
         raise PairsError(f"pairs file {path} is a folder; expected a .jsonl file")
@@ -153,7 +154,7 @@ def read_pairs(path) -> list[Pair]:
         except json.JSONDecodeError as e:
             raise PairsError(f"{path}:{n}: not JSON ({e.msg} at column {e.colno})") from None
         try:
-            asset, prompt, seed, frames = _parse_row(row, path.parent)
+            asset, prompt, seed, frames = _parse_row(row, path.parent, allow_empty_prompt)
         except ValueError as e:
             raise PairsError(f"{path}:{n}: {e}") from None
         pairs.append(Pair(asset, prompt, seed, frames, n, str(path)))
@@ -237,10 +238,10 @@ def _options(options: dict) -> dict:
 
 
 def pair_key(asset_hash: str, prompt: str, seed: int, frames, model_hash, options: dict) -> str:
-    """sha256[:16] of what makes a clip: the asset's content, the prompt (stripped, as the model
-    reads it), seed, frames (None: the model's), the model's content hash and the options that
-    change the output. Not the batch size: a clip never depends on its batch."""
-    return json_hash({"asset": asset_hash, "prompt": prompt.strip(), "seed": int(seed),
+    """sha256[:16] of what makes a clip: the asset's content, the prompt, seed, frames (None: the model's), the model's content hash and the options that
+    change the output. Not the batch size: a clip never depends on its batch. The prompt as
+    written: our model reads it stripped, a converted one through its own tokenizer."""
+    return json_hash({"asset": asset_hash, "prompt": prompt, "seed": int(seed),
                       "frames": frames, "model": model_hash, "options": _options(options)})
 
 
@@ -268,7 +269,7 @@ def plan(pairs, out, *, model: dict | None = None, options: dict | None = None) 
         key = pair_key(digests[pr.asset], pr.prompt, pr.seed, pr.frames, model["hash"], options)
         path = output_path(out, k, pr.asset)
         records.append({
-            "format": SIDECAR_FORMAT, "output": path.name, "prompt": pr.prompt.strip(),
+            "format": SIDECAR_FORMAT, "output": path.name, "prompt": pr.prompt,
             "asset": pr.asset, "asset_sha256": digests[pr.asset], "seed": pr.seed,
             "frames": pr.frames, "model": model, "options": options, "key": key,
             "pairs": pr.where(k), "unimate_jax": __version__,
@@ -384,7 +385,7 @@ def sample_pairs(animator, pairs, out, *, batch_size: int = 16, steps: int | Non
         for rec, pr, clip in zip(part, prs, clips):
             asset, source_file = assets[pr.asset]
             # The clip first, then its record: a crash between the two re-samples the clip.
-            io.save_like(rec["path"], clip, asset, source_file, name=rec["prompt"],
+            io.save_like(rec["path"], clip, asset, source_file, name=pr.prompt.strip() or "unimate",
                          replace=bool(options and options.get("replace_animations")))
             record = {k: v for k, v in rec.items() if k not in ("index", "path", "done")}
             atomic_write_json(sidecar_path(rec["path"]), {**record, "clip_frames": clip.num_frames})
