@@ -12,7 +12,7 @@ import pytest
 from conftest import CHICKEN_BVH, DEMO_GLB
 from unimate_jax import applications as apps
 from unimate_jax import io, joint_groups, kinematics
-from unimate_jax.inference.request import Request
+from unimate_jax.inference.request import AnimateError, Request
 
 TOL = 1e-9  # held poses: float64 round trips, relative to the rig's topology diameter
 
@@ -316,3 +316,102 @@ def test_bad_inputs_are_application_errors(animator, chicken_rig, tmp_path):
     for text in ("a", "3:1", ""):
         with pytest.raises(apps.ApplicationError):
             apps.parse_frames(text)
+
+
+# ----------------------------------------------------------------------------- long clips (windows)
+def test_window_starts_cover_the_clip_with_equal_windows_and_at_least_the_overlap():
+    from unimate_jax.applications.windows import window_starts
+
+    assert window_starts(60, 60) == [0] and window_starts(40, 60) == [0]
+    assert window_starts(180, 60) == [0, 40, 80, 120]  # 4 windows of 60, 20-frame overlaps
+    assert window_starts(110, 60) == [0, 50]  # exactly the chain's layout: 60 + (60 - 10)
+    for n, t, k in [(455, 60, 10), (90, 8, 2), (61, 60, 10), (200, 8, 1)]:
+        s = window_starts(n, t, k)
+        assert s[0] == 0 and s[-1] == n - t and all(a + t - b >= k for a, b in zip(s, s[1:]))
+        assert len(s) == 1 + -(-(n - t) // (t - k))  # no more windows than needed
+    with pytest.raises(apps.ApplicationError, match="overlap must be in"):
+        window_starts(100, 8, 8)
+
+
+def test_ground_ramp_grounds_free_runs_and_keeps_held_frames():
+    from unimate_jax.data import zoo
+    from unimate_jax.post import clamp_to_ground, motion_floor
+
+    rig = zoo.make_rig("biped", np.random.default_rng(0))
+    clip = zoo.make_clip(rig, "walk", np.random.default_rng(1), frames=40).animation
+    h = rig.height
+    held = np.zeros(40, bool)
+    held[:3] = held[39] = True  # an overlap at the start and a keyframe at the end
+    lifted = clip.root_positions + (~held)[:, None] * [0, 0.4 * h, 0]  # the free frames float
+    floating = clip.replace(root_positions=lifted)
+    old, _ = clamp_to_ground(floating, 0.0, hold_root=held)  # ramp 0: not shifted at all
+    new, lift = clamp_to_ground(floating, 0.0, hold_root=held, ramp=10)
+    np.testing.assert_array_equal(new.root_positions[held], floating.root_positions[held])
+    np.testing.assert_array_equal(new.rotations, floating.rotations)
+    low = lambda c: kinematics.world_positions(c)[..., 1].min(axis=1)
+    assert np.median(low(old)[~held]) > 0.35 * h  # before: hovering between the held frames
+    assert abs(motion_floor(kinematics.world_positions(new)[13:29])) < 0.02 * h  # now on the ground
+    assert low(new).min() >= -1e-9
+    assert np.abs(np.diff(lift)).max() < 0.1 * h  # eased in over the ramp, not a 0.4 h step
+
+
+def _seams_within_bar(clip, plan):
+    """The expansion's join measure at every window seam: the seams together no rougher than
+    the clip's median frame (`JOIN_BAR`) and no seam rougher than the roughest frame the model
+    makes away from the seams (the tiny random model's frames are jittery noise, so a single
+    seam is compared with the clip's own spread; docs/applications.md has the default model)."""
+    report = apps.join_report(clip, plan.joins)
+    pos = kinematics.world_positions(clip)
+    change = np.linalg.norm(np.diff(pos, 2, axis=0), axis=-1).mean(axis=-1)  # c_t at t = 1 ..
+    seam = {t for b in plan.joins for t in (b - 1, b)}
+    elsewhere = max(change[t - 1] for t in range(1, len(change) + 1) if t not in seam)
+    assert np.median(report["ratios"]) <= apps.JOIN_BAR, report["ratios"]
+    assert max(report["jumps"]) <= elsewhere, (report["jumps"], elsewhere)
+
+
+def test_a_long_edit_runs_in_windows_keeps_the_other_joints_exactly_and_joins_seamlessly(
+        animator, chicken_rig, walk):
+    # The whole 90-frame walk with the tiny model's 8-frame window: 15 overlapping windows.
+    plan = apps.edit_plan(animator, chicken_rig, walk, "upper_body", "flaps its wings",
+                          overlap=2, blend=4)
+    assert plan.frames == 90 and len(plan.starts) == 15 and plan.window == 8
+    clip, = plan.run(animator, steps=2)
+    assert clip.num_frames == 90
+    _assert_held(plan.errors([clip])[0])  # every kept joint in every window, to float64 rounding
+    legs = list(joint_groups.group_joints(chicken_rig.skeleton, "legs"))
+    np.testing.assert_allclose(kinematics.world_positions(clip)[:, legs],
+                               kinematics.world_positions(walk)[:, legs], atol=1e-9 * 50)
+    _seams_within_bar(clip, plan)
+    # Later windows were generated (not copied from the source, not the first window repeated).
+    chosen = list(joint_groups.group_joints(chicken_rig.skeleton, "upper_body"))
+    assert np.abs(clip.rotations[60:, chosen] - walk.rotations[60:, chosen]).max() > 1e-3
+
+
+def test_a_long_inbetween_holds_its_keyframes_in_every_window(animator, chicken_rig, walk):
+    plan = apps.inbetween_plan(animator, chicken_rig, "walks forward", walk, [0, 40, 89],
+                               overlap=2, blend=4)
+    clip, = plan.run(animator, steps=2)
+    assert clip.num_frames == 90 and len(plan.starts) > 1
+    _assert_held(plan.errors([clip])[0])
+    np.testing.assert_allclose(kinematics.world_positions(clip)[[0, 40, 89]],
+                               kinematics.world_positions(walk)[[0, 40, 89]], atol=1e-9 * 50)
+    _seams_within_bar(clip, plan)
+    single = apps.inbetween_plan(animator, chicken_rig, "walks", walk, [0, 20], single_window=True)
+    assert single.starts == (0,) and single.requests[0].frames == 21
+    with pytest.raises(AnimateError, match="frames must be in"):
+        apps.inbetween_plan(animator, chicken_rig, "walks", walk, [0, 89], single_window=True)
+
+
+def test_blend_join_leaves_held_entries_exact(walk):
+    from unimate_jax import rotations as rot
+
+    seg = walk.replace(rotations=walk.rotations[:20].copy(), root_positions=walk.root_positions[:20])
+    q = seg.rotations.copy()
+    q[6:] = rot.quat_mul(rot.axis_angle_to_quat(np.full((seg.num_joints, 3), 0.2))[None], q[6:])
+    snapped = seg.replace(rotations=q)
+    hold = np.zeros((20, seg.num_joints), bool)
+    hold[:, :5] = True  # root and four more joints held throughout
+    out = apps.expansion.blend_join(snapped, 6, 8, hold=hold)
+    np.testing.assert_array_equal(out.rotations[:, :5], snapped.rotations[:, :5])
+    np.testing.assert_array_equal(out.root_positions, snapped.root_positions)
+    assert np.abs(out.rotations[6:14, 5:] - snapped.rotations[6:14, 5:]).max() > 1e-3

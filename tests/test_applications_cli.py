@@ -103,6 +103,44 @@ def test_animate_chain_makes_one_long_clip(capsys, tiny_model, tmp_path):
     assert io.load_bvh(out).num_frames == 20
 
 
+def test_edit_of_a_motion_longer_than_the_window_runs_in_windows(capsys, tiny_model, tmp_path, walk):
+    out = tmp_path / "long_edit.bvh"
+    rc, stdout, err = run(capsys, "edit", "--asset", CHICKEN_BVH, "--motion", CHICKEN_BVH,
+                          "--joints", "upper_body", "--prompt", "flaps its wings", "--out", out,
+                          "--overlap", 2, "--blend", 4, *common(tiny_model))
+    assert rc == 0, err
+    assert "frames 0..89" in stdout
+    assert "90 frames: 15 chained windows of 8 (starting at frames 0, 5, 11," in stdout
+    assert "seams (clip 0) at frames [8, 13, 19," in stdout
+    # One progress line per window on stderr, with the elapsed time.
+    progress = [l for l in err.splitlines() if l.startswith("progress: window ")]
+    assert len(progress) == 15 and progress[-1].startswith("progress: window 15/15: sampled 1 clip of 8 frames")
+    assert progress[-1].endswith(" s elapsed")
+    skel = walk.skeleton
+    kept = [j for j in range(skel.num_joints) if j not in joint_groups.group_joints(skel, "upper_body")]
+    got, ref = positions(out), kinematics.world_positions(walk)
+    assert got.shape[0] == 90
+    np.testing.assert_allclose(got[:, kept], ref[:, kept], atol=1e-5 * SIZE)
+
+
+def test_animate_frames_beyond_the_window_chains_windows_of_the_prompt(capsys, tiny_model, tmp_path):
+    out = tmp_path / "long.bvh"
+    rc, stdout, err = run(capsys, "animate", "--asset", CHICKEN_BVH, "--prompt", "walks forward",
+                          "--frames", 20, "--out", out, "--quiet", *common(tiny_model))
+    assert rc == 0, err
+    assert "20 frames: 3 chained windows of 8 (starting at frames 0, 6, 12; 2 frames held" in stdout
+    assert "seams (clip 0) at frames [8, 14]: velocity jump / median" in stdout
+    assert "progress:" not in err  # --quiet
+    assert io.load_bvh(out).num_frames == 20
+    # --single-window: the old single 20-frame window, no seams.
+    one = tmp_path / "one.bvh"
+    rc, stdout, err = run(capsys, "animate", "--asset", CHICKEN_BVH, "--prompt", "walks forward",
+                          "--frames", 20, "--out", one, "--single-window", *common(tiny_model))
+    assert rc == 0, err
+    assert "chained windows" not in stdout and io.load_bvh(one).num_frames == 20
+    assert "progress: sampled 1 clip of 20 frames in " in err
+
+
 def _human_bvh(path):
     from unimate_jax.animation import Animation
     from unimate_jax.data import zoo
@@ -140,7 +178,7 @@ def _chain_bvh(path, joints):
 @pytest.mark.parametrize("case", ["key_outside_source", "key_outside_clip", "other_rig",
                                   "missing_group", "unknown_joint", "no_prompt", "empty_prompt",
                                   "no_caption", "at_without_source", "inbetween_one_frame",
-                                  "edit_past_end"])
+                                  "edit_past_end", "single_window_too_long", "overlap_too_big"])
 def test_bad_input_is_one_error_line_and_keeps_existing_outputs(capsys, tiny_model, tmp_path,
                                                                 wiggle_glb, case):
     out = tmp_path / "existing.bvh"
@@ -167,6 +205,12 @@ def test_bad_input_is_one_error_line_and_keeps_existing_outputs(capsys, tiny_mod
         "inbetween_one_frame": (["inbetween", "--asset", CHICKEN_BVH, "--from", CHICKEN_BVH, "--at", "5",
                                  "--prompt", "jumps", "--out", out], "needs a start and an end"),
         "edit_past_end": (edit + ["--joints", "head", "--start", 85], "runs past the 90 frames"),
+        "single_window_too_long": (["edit", "--asset", CHICKEN_BVH, "--motion", CHICKEN_BVH,
+                                    "--out", out, "--prompt", "pecks", "--joints", "head",
+                                    "--single-window"], "frames must be in [2, 32]"),
+        "overlap_too_big": (["edit", "--asset", CHICKEN_BVH, "--motion", CHICKEN_BVH, "--out", out,
+                             "--prompt", "pecks", "--joints", "head", "--overlap", 8],
+                            "overlap must be in [1, 7]"),
     }[case]
     rc, stdout, err = run(capsys, *args, *base)
     lines = [l for l in err.strip().splitlines() if l.startswith("error:")]

@@ -6,7 +6,9 @@ own canonical frame (anchored at the window's first frame); every (frame, joint)
 selection is held, so the kept joints' local rotations (and the root path, unless the root is
 selected) are the source's, and every kept joint whose ancestors are all kept stays exactly
 where it was in the asset's frame. Joints come from `unimate_jax.joint_groups`: group names
-(`upper_body`, `left_arm`, `tail`, ...) and raw joint names.
+(`upper_body`, `left_arm`, `tail`, ...) and raw joint names. A window longer than the model's
+runs in overlapping windows (`applications.windows`); the clip is grounded on the floor of the
+source motion (`Request.ground`), not on the asset's rest pose or own clip.
 """
 from __future__ import annotations
 
@@ -39,9 +41,12 @@ def selected_joints(rig, joints) -> tuple[int, ...]:
 
 
 def edit_plan(animator, rig, motion, joints, prompts, *, start: int = 0, frames: int | None = None,
-              seed: int = 0, samples: int = 1, clip=None) -> Plan:
+              seed: int = 0, samples: int = 1, clip=None, single_window: bool = False,
+              overlap=None, blend=None) -> Plan:
     """The requests of `edit` (see there) and the poses their clips hold."""
+    from unimate_jax.applications.keyframes import _clip_length
     from unimate_jax.inference.request import Request
+    from unimate_jax.post import rig_ground_level
 
     rig = _rig(animator, rig)
     prompts = _prompts(prompts)
@@ -55,7 +60,7 @@ def edit_plan(animator, rig, motion, joints, prompts, *, start: int = 0, frames:
     if start + t > src.num_frames:
         raise ApplicationError(f"frames {start}..{start + t - 1} run past the motion's "
                                f"{src.num_frames} frames")
-    t = animator.check_frames(t)
+    t = _clip_length(animator, t, single_window)
     window = src.replace(rotations=src.rotations[start:start + t],
                          root_positions=src.root_positions[start:start + t])
     chosen = selected_joints(rig, joints)
@@ -64,13 +69,26 @@ def edit_plan(animator, rig, motion, joints, prompts, *, start: int = 0, frames:
     mask = np.ones((t, rig.num_joints), bool)
     mask[:, list(chosen)] = False
     transform = clip_frame(rig, window, 0)
+    ground = rig_ground_level(rig, src)  # the edited clip stands where the --motion clip stands
+    if t > animator.window and not single_window:
+        from unimate_jax.applications.windows import _slice, windowed_plan
+
+        w = animator.window
+        # Velocities of the first window's last frame from the source's next frame.
+        known0 = known_features(animator, rig, _slice(src, start, start + w + 1), transform)[:w]
+        return windowed_plan(animator, rig, prompts, t,
+                             first=lambda w: (known0, mask[:w], transform), reference=window,
+                             mask=mask, source=src, source_index=start + np.arange(t),
+                             overlap=overlap, blend=blend, seed=seed, samples=samples,
+                             ground=ground)
     known = known_features(animator, rig, window, transform)
-    reqs = [Request(rig, p, seed, k, t, known, mask, transform) for p in prompts for k in range(samples)]
+    reqs = [Request(rig, p, seed, k, t, known, mask, transform, ground)
+            for p in prompts for k in range(samples)]
     return Plan(reqs, window, mask)
 
 
 def edit(animator, asset, motion, joints, prompts, *, start: int = 0, frames=None, seed: int = 0,
-         samples: int = 1, steps=None, cfg=None, clip=None) -> list[Animation]:
+         samples: int = 1, steps=None, cfg=None, clip=None, single_window: bool = False) -> list[Animation]:
     """The source motion with `joints` resampled under `prompts`.
 
     Args:
@@ -80,12 +98,14 @@ def edit(animator, asset, motion, joints, prompts, *, start: int = 0, frames=Non
       joints: what to resample: "upper_body", "left_arm,tail", "mixamorig:LeftArm+", a list of
         names or indices, or a (J,) bool mask (`joint_groups`).
       prompts: a prompt or a list of prompts (one clip per prompt and sample).
-      start, frames: the window of the motion to edit (30 fps frames; default all of it).
+      start, frames: the window of the motion to edit (30 fps frames; default all of it). Longer
+        than the model's window: overlapping windows of it (`applications.windows`), unless
+        `single_window` (one window, at most 4x the model's).
       seed, samples, steps, cfg: as `Animator.animate`.
       clip: the animation of a multi-animation file (name or index; default the last).
     Returns:
-      `Animation`s in the asset's frame, `frames` long.
+      `Animation`s in the asset's frame, `frames` long, grounded on the floor of `motion`.
     """
     plan = edit_plan(animator, asset, motion, joints, prompts, start=start, frames=frames, seed=seed,
-                     samples=samples, clip=clip)
+                     samples=samples, clip=clip, single_window=single_window)
     return plan.run(animator, steps, cfg)

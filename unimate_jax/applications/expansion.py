@@ -35,6 +35,12 @@ def default_overlap(frames: int) -> int:
     return max(1, int(frames) // 6)
 
 
+# The bar a join (or a window seam) is held to: its `join_report` ratio, the velocity jump against
+# the clip's median frame-to-frame change, at most 1 (no rougher than the clip's typical frame;
+# the default model's blended joins measure 0.09-0.16, docs/applications.md).
+JOIN_BAR = 1.0
+
+
 def join_frames(num_segments: int, frames: int, overlap: int) -> list[int]:
     """Index (in the long clip) of the first generated frame after each join."""
     return [frames + i * (frames - overlap) for i in range(num_segments - 1)]
@@ -98,8 +104,9 @@ def chain_segments(animator, asset, prompts, *, frames: int | None = None, overl
     for p in prompts:  # every prompt is checked before the first segment is sampled
         animator._check_prompt(p)
     timings: dict[str, float] = {}
+    n = len(prompts)
     segs = animator.generate([Request(rig, prompts[0], seed, s, t) for s in range(samples)],
-                             steps=steps, cfg=cfg)
+                             steps=steps, cfg=cfg, label=f"segment 1/{n}")
     _add(timings, animator.timings)
     locks = [[r] for r in animator.last_foot_lock]  # per sample, one FootLockReport per segment
     out = [[s] for s in segs]
@@ -113,7 +120,7 @@ def chain_segments(animator, asset, prompts, *, frames: int | None = None, overl
             known = np.zeros((t, rig.num_joints, 12))
             known[:k] = known_features(animator, rig, prev, transform)[t - k:]
             reqs.append(Request(rig, prompt, seed + i, s, t, known, mask, transform))
-        new = animator.generate(reqs, steps=steps, cfg=cfg)
+        new = animator.generate(reqs, steps=steps, cfg=cfg, label=f"segment {i + 1}/{n}")
         segs = [blend_join(s, k, m, (prev.rotations[t - k - 1], prev.root_positions[t - k - 1]))
                 for s, prev in zip(new, segs)]
         _add(timings, animator.timings)
@@ -129,7 +136,7 @@ def chain_segments(animator, asset, prompts, *, frames: int | None = None, overl
     return out
 
 
-def blend_join(segment: Animation, start: int, frames: int, before=None) -> Animation:
+def blend_join(segment: Animation, start: int, frames: int, before=None, hold=None) -> Animation:
     """Eases the generated frames after a held overlap onto the held motion (an inertialization
     blend: position and velocity continuous at the join).
 
@@ -142,7 +149,9 @@ def blend_join(segment: Animation, start: int, frames: int, before=None) -> Anim
     model's own motion takes over smoothly. Frames before `start` (the held ones) and from
     `start + frames` on are untouched; the blend commutes with the canonical similarity, so it
     works in any frame. `before`: (J, 4) rotations and (3,) root position of the frame before
-    the segment's frame 0, needed when `start` is 1 (an overlap of one frame).
+    the segment's frame 0, needed when `start` is 1 (an overlap of one frame). `hold`: optional
+    (T, J) bool of held (frame, joint) entries (an edit's kept joints, keyframes inside the
+    window): they get no offset (the root none where hold[:, 0]), so they stay exact.
     """
     if frames <= 0 or not 1 <= start < segment.num_frames or (start < 2 and before is None):
         return segment
@@ -162,9 +171,13 @@ def blend_join(segment: Animation, start: int, frames: int, before=None) -> Anim
     w = 0.5 * (1.0 + np.cos(np.pi * i / frames))  # 1 at `start`, -> 0
     rotvec = (o0[None] + i[:, None, None] * (o1 - o0)[None]) * w[:, None, None]  # (n, J, 3)
     shift = (s0[None] + i[:, None] * (s1 - s0)[None]) * w[:, None]
+    if hold is not None:
+        keep = np.asarray(hold, bool)[start:start + n]  # (n, J)
+        rotvec = np.where(keep[..., None], 0.0, rotvec)
+        shift = np.where(keep[:, :1], 0.0, shift)
     q, p = q.copy(), p.copy()
-    q[start:start + n] = rot.quat_standardize(rot.quat_mul(rot.axis_angle_to_quat(rotvec),
-                                                           q[start:start + n]))
+    eased = rot.quat_standardize(rot.quat_mul(rot.axis_angle_to_quat(rotvec), q[start:start + n]))
+    q[start:start + n] = eased if hold is None else np.where(keep[..., None], q[start:start + n], eased)
     p[start:start + n] += shift
     return segment.replace(rotations=q, root_positions=p)
 

@@ -26,12 +26,16 @@ def main(argv=None) -> int:
     p.add_argument("--prompt", required=True, action="append",
                    help="what the rig should do, e.g. 'walks forward' (repeatable: one clip per prompt)")
     p.add_argument("--out", required=True, help="output file (.glb or .bvh); several clips get _0.._N-1")
-    p.add_argument("--frames", type=common.positive(int), help="clip length at 30 fps (default: the model's, 60)")
+    p.add_argument("--frames", type=common.positive(int),
+                   help="clip length at 30 fps (default: the model's, 60); longer clips are "
+                        "chained windows of the model's length under the same prompt, e.g. 180 "
+                        "frames: 4 windows of 60 (--single-window: one long window)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--samples", type=common.positive(int), default=1, help="clips per prompt")
     p.add_argument("--preview", help="also render a preview .gif (or .mp4 with ffmpeg)")
     common.common_args(p)
-    applications.add_animate_args(p)  # --keyframes-from/--at/--clip, --chain/--overlap
+    applications.add_animate_args(p)  # --keyframes-from/--at/--clip, --chain/--overlap/--blend,
+    # --single-window, --quiet
     args = p.parse_args(argv)
     applications.check_animate_args(args)
 
@@ -52,6 +56,12 @@ def main(argv=None) -> int:
     keyframes = applications.prepare_keyframes(args, asset) if args.keyframes_from else None
     timings["load asset"] = time.perf_counter() - t0
     animator, timings["imports"], timings["checkpoint"] = common.load_animator(args)
+    applications.set_progress(animator, args, t0)
+    long = applications.needs_windows(animator, args)
+    if (args.overlap is not None or args.blend is not None) and not (args.chain or long
+                                                                     or keyframes):
+        raise common.CommandError("--overlap and --blend need --chain, --keyframes-from or "
+                                  f"--frames beyond the model's {animator.window}")
     mf = animator.model_file
     t1 = time.perf_counter()
     rig = animator.prepare(asset)  # names, facing pair, canonical rig, descriptors, name embeddings
@@ -65,7 +75,7 @@ def main(argv=None) -> int:
     print(f"facing pair: {pair}")
     print(f"checkpoint: {mf.source} (step {mf.step}, {mf.param_count:,} params, "
           f"{animator.config.model.dtype})")
-    if args.chain or keyframes:
+    if args.chain or keyframes or long:
         clips = applications.animate_clips(animator, rig, args, keyframes)
     else:
         clips = animator.animate(rig, args.prompt, frames=args.frames, seed=args.seed,
@@ -74,7 +84,8 @@ def main(argv=None) -> int:
     common.print_foot_lock(animator.last_foot_lock, [p.name for p in paths])
     t1 = time.perf_counter()
     for clip, path in zip(clips, paths):
-        io.save_like(path, clip, asset, source_file, name=clip.name or "unimate")
+        io.save_like(path, clip, asset, source_file, name=clip.name or "unimate",
+                     replace=args.replace_animations)
     timings["write"] = time.perf_counter() - t1
     if previews:
         t1 = time.perf_counter()
@@ -137,7 +148,8 @@ def animate_converted(args, src, paths, previews) -> int:
         timings[key] = animator.timings.get(key, 0.0)
     t1 = time.perf_counter()
     for clip, path in zip(clips, paths):
-        io.save_like(path, clip, asset, source_file, name=clip.name or "unimate")
+        io.save_like(path, clip, asset, source_file, name=clip.name or "unimate",
+                     replace=args.replace_animations)
     timings["write"] = time.perf_counter() - t1
     if previews:
         prompts = [p for p in args.prompt for _ in range(args.samples)]

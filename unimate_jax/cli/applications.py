@@ -85,10 +85,10 @@ def _print_held(plan, clips) -> None:
           f"positions {worst['position']:.2e} ({worst['position_rel']:.1e} of the rig's size)")
 
 
-def _write(paths, clips, asset, source_file, previews, titles, timings, t0) -> None:
+def _write(paths, clips, asset, source_file, previews, titles, timings, t0, replace=False) -> None:
     t1 = time.perf_counter()
     for clip, path in zip(clips, paths):
-        io.save_like(path, clip, asset, source_file, name=clip.name or "unimate")
+        io.save_like(path, clip, asset, source_file, name=clip.name or "unimate", replace=replace)
     timings["write"] = time.perf_counter() - t1
     if previews:
         t1 = time.perf_counter()
@@ -98,6 +98,51 @@ def _write(paths, clips, asset, source_file, previews, titles, timings, t0) -> N
     print_times(timings, t0)
     for path in list(paths) + list(previews):
         print(f"wrote {path}")
+
+
+def add_long_args(p: argparse.ArgumentParser) -> None:
+    """--single-window, --overlap/--blend of long clips (window seams) and --quiet."""
+    p.add_argument("--single-window", action="store_true",
+                   help="generate a clip longer than the model's window (60 frames for the "
+                        "bundled model) as one long window, at most 4x the model's, instead of "
+                        "overlapping windows of the model's length chained like --chain")
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress lines on stderr (one per sampler call / window)")
+
+
+def add_seam_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--overlap", type=positive(int),
+                   help="long clips: at least this many frames of the previous window held at "
+                        "each seam (default: a sixth of the model's window)")
+    p.add_argument("--blend", type=int,
+                   help="long clips: generated frames after each seam eased onto the held motion "
+                        "(default: a sixth of the model's window; 0 keeps the model's frames)")
+
+
+def set_progress(animator, args, t0: float) -> None:
+    """Progress lines of `Animator.progress` to stderr with the seconds since `t0`, unless --quiet."""
+    if getattr(args, "quiet", False):
+        return
+
+    def report(line: str) -> None:
+        print(f"progress: {line}; {time.perf_counter() - t0:.1f} s elapsed", file=sys.stderr,
+              flush=True)
+    animator.progress = report
+
+
+def print_windows(plan, clips, describe_again: bool = True) -> None:
+    """The windows of a long clip (unless printed before sampling) and the join measure at each
+    seam; nothing for one window."""
+    from unimate_jax.applications.windows import describe
+
+    if len(plan.starts) == 1:
+        return
+    if describe_again:
+        print(describe(plan))
+    for s, clip in enumerate(clips):
+        r = apps.join_report(clip, plan.joins)
+        print(f"seams (clip {s}) at frames {plan.joins}: velocity jump / median frame-to-frame "
+              "change = " + ", ".join(f"{x:.2f}" for x in r["ratios"]))
 
 
 def _bvh_note(out: pathlib.Path, src: pathlib.Path) -> None:
@@ -116,16 +161,18 @@ def add_animate_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--at", help="frames to hold, e.g. 0,30,59 or 0:10,59 (source frame i is held "
                                 "at frame i of the clip)")
     g.add_argument("--clip", help="which animation of a multi-animation file (name or index; "
-                                  "default the last)")
-    g = p.add_argument_group("expansion (one long clip from several prompts)")
+                                  "default the first, the one `unimate animate` writes)")
+    g = p.add_argument_group("expansion and long clips (--frames beyond the model's window)")
     g.add_argument("--chain", action="store_true",
                    help="chain the --prompt segments into one clip, each starting from the "
                         "previous one's last frames")
     g.add_argument("--overlap", type=positive(int),
-                   help="frames held from the previous segment (default: a sixth of --frames)")
+                   help="frames held from the previous segment / window (default: a sixth of "
+                        "the segment or window)")
     g.add_argument("--blend", type=int,
                    help="generated frames after each join eased onto the held motion "
-                        "(default: a sixth of --frames; 0 keeps the model's frames)")
+                        "(default: a sixth of the segment or window; 0 keeps the model's frames)")
+    add_long_args(g)
 
 
 def check_animate_args(args) -> None:
@@ -136,10 +183,11 @@ def check_animate_args(args) -> None:
         raise CommandError("--keyframes-from needs --at, e.g. --at 0,30,59")
     if args.clip is not None and not args.keyframes_from:
         raise CommandError("--clip selects an animation of --keyframes-from")
-    if (args.overlap is not None or args.blend is not None) and not args.chain:
-        raise CommandError("--overlap and --blend need --chain")
     if args.chain and args.keyframes_from:
         raise CommandError("--chain and --keyframes-from cannot be combined")
+    if args.single_window and args.chain:
+        raise CommandError("--single-window and --chain cannot be combined (a --chain segment is "
+                           "one window of --frames)")
 
 
 def animate_outputs(args) -> int:
@@ -166,8 +214,15 @@ def prepare_keyframes(args, asset):
     return at, source
 
 
+def needs_windows(animator, args) -> bool:
+    """Whether plain `unimate animate` chains windows: --frames beyond the model's window and
+    no --single-window."""
+    return bool(args.frames and args.frames > animator.window and not args.single_window)
+
+
 def animate_clips(animator, rig, args, keyframes=None) -> list:
-    """The clips of `unimate animate` with --keyframes-from or --chain (None: neither)."""
+    """The clips of `unimate animate` with --keyframes-from, --chain, or --frames beyond the
+    model's window (`needs_windows`; keyframes None)."""
     if args.chain:
         clips = apps.chain(animator, rig, args.prompt, frames=args.frames, overlap=args.overlap,
                            blend=args.blend, seed=args.seed, samples=args.samples,
@@ -184,11 +239,23 @@ def animate_clips(animator, rig, args, keyframes=None) -> list:
                 print(f"joins (sample {s}) at frames {joins}: velocity jump / median "
                       "frame-to-frame change = " + ", ".join(f"{x:.2f}" for x in r["ratios"]))
         return clips
+    if keyframes is None:  # --frames beyond the model's window: chained windows of each prompt
+        plan = apps.long_plan(animator, rig, args.prompt, args.frames, overlap=args.overlap,
+                              blend=args.blend, seed=args.seed, samples=args.samples)
+        print(apps.windows.describe(plan))
+        clips = plan.run(animator, args.steps, args.cfg)
+        print_windows(plan, clips, describe_again=False)
+        return clips
     at, source = keyframes
     plan = apps.keyframe_plan(animator, rig, args.prompt, source, at, frames=args.frames,
-                              seed=args.seed, samples=args.samples)
+                              seed=args.seed, samples=args.samples,
+                              single_window=args.single_window, overlap=args.overlap,
+                              blend=args.blend)
+    if len(plan.starts) > 1:
+        print(apps.windows.describe(plan))
     clips = plan.run(animator, args.steps, args.cfg)
     _print_held(plan, clips)
+    print_windows(plan, clips, describe_again=False)
     return clips
 
 
@@ -209,6 +276,8 @@ def inbetween_main(argv=None) -> int:
     p.add_argument("--clip", help="which animation of a multi-animation file (name or index)")
     p.add_argument("--preview", help="also render a preview .gif (or .mp4 with ffmpeg)")
     _generation_args(p)
+    add_seam_args(p)
+    add_long_args(p)
     args = p.parse_args(argv)
 
     prompts = _prompts(args.prompt)
@@ -233,20 +302,27 @@ def inbetween_main(argv=None) -> int:
                                f"frames at 30 fps: 0..{source.num_frames - 1})")
     timings["load"] = time.perf_counter() - t0
     animator, timings["imports"], timings["checkpoint"] = load_animator(args)
-    animator.check_frames(at[-1] - at[0] + 1)
+    set_progress(animator, args, t0)
+    if args.single_window:
+        animator.check_frames(at[-1] - at[0] + 1)
     t1 = time.perf_counter()
     rig = animator.prepare(asset)
     timings["rig"] = time.perf_counter() - t1
     _describe_rig(rig, asset, src, animator)
-    plan = apps.inbetween_plan(animator, rig, prompts, source, at, seed=args.seed, samples=args.samples)
+    plan = apps.inbetween_plan(animator, rig, prompts, source, at, seed=args.seed, samples=args.samples,
+                               single_window=args.single_window, overlap=args.overlap,
+                               blend=args.blend)
+    if len(plan.starts) > 1:
+        print(apps.windows.describe(plan))
     clips = plan.run(animator, args.steps, args.cfg)
     sampling_times(animator, timings)
     print(f"in-between: source frames {list(at)} held at {[a - at[0] for a in at]} of "
           f"{clips[0].num_frames} frames")
     _print_held(plan, clips)
+    print_windows(plan, clips, describe_again=False)
     print_foot_lock(animator.last_foot_lock, [p.name for p in paths])
     titles = [pr for pr in prompts for _ in range(args.samples)]
-    _write(paths, clips, asset, source_file, previews, titles, timings, t0)
+    _write(paths, clips, asset, source_file, previews, titles, timings, t0, args.replace_animations)
     return 0
 
 
@@ -269,7 +345,10 @@ def edit_main(argv=None) -> int:
     p.add_argument("--clip", help="which animation of a multi-animation file (name or index)")
     p.add_argument("--start", type=int, default=0, help="first frame of the motion to edit (30 fps)")
     p.add_argument("--preview", help="also render a preview .gif (or .mp4 with ffmpeg)")
-    _generation_args(p, "frames to edit from --start (default: to the end of the motion)")
+    _generation_args(p, "frames to edit from --start (default: to the end of the motion; beyond "
+                        "the model's window, overlapping windows of it)")
+    add_seam_args(p)
+    add_long_args(p)
     args = p.parse_args(argv)
 
     prompts = _prompts(args.prompt)
@@ -293,7 +372,9 @@ def edit_main(argv=None) -> int:
     chosen = joint_groups.resolve_joints(asset.skeleton, args.joints)
     timings["load"] = time.perf_counter() - t0
     animator, timings["imports"], timings["checkpoint"] = load_animator(args)
-    animator.check_frames(frames)
+    set_progress(animator, args, t0)
+    if args.single_window:
+        animator.check_frames(frames)
     t1 = time.perf_counter()
     rig = animator.prepare(asset)
     timings["rig"] = time.perf_counter() - t1
@@ -303,13 +384,17 @@ def edit_main(argv=None) -> int:
           + ", ".join(names[:8]) + (", ..." if len(names) > 8 else "")
           + f"; frames {args.start}..{args.start + frames - 1}")
     plan = apps.edit_plan(animator, rig, motion, chosen, prompts, start=args.start, frames=frames,
-                          seed=args.seed, samples=args.samples)
+                          seed=args.seed, samples=args.samples, single_window=args.single_window,
+                          overlap=args.overlap, blend=args.blend)
+    if len(plan.starts) > 1:
+        print(apps.windows.describe(plan))
     clips = plan.run(animator, args.steps, args.cfg)
     sampling_times(animator, timings)
     _print_held(plan, clips)
+    print_windows(plan, clips, describe_again=False)
     print_foot_lock(animator.last_foot_lock, [p.name for p in paths])
     titles = [f"{pr} ({args.joints})" for pr in prompts for _ in range(args.samples)]
-    _write(paths, clips, asset, source_file, previews, titles, timings, t0)
+    _write(paths, clips, asset, source_file, previews, titles, timings, t0, args.replace_animations)
     return 0
 
 
@@ -328,6 +413,8 @@ def transfer_main(argv=None) -> int:
     p.add_argument("--preview", help="side-by-side preview (.gif, or a .png contact sheet); "
                                      "default OUT/preview.gif")
     p.add_argument("--no-preview", action="store_true", help="write no preview")
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress lines on stderr (one per sampler call)")
     _generation_args(p, "clip length at 30 fps (default: the model's, 60)")
     args = p.parse_args(argv)
 
@@ -368,6 +455,7 @@ def transfer_main(argv=None) -> int:
                    for (a, _), s in zip(loaded, srcs)])
     else:
         animator, timings["imports"], timings["checkpoint"] = load_animator(args)
+        set_progress(animator, args, t0)
     frames = animator.check_frames(args.frames)
     t1 = time.perf_counter()
     rigs = [animator.prepare(asset) for asset, _ in loaded]
@@ -402,7 +490,8 @@ def transfer_main(argv=None) -> int:
     t1 = time.perf_counter()
     for (asset, source_file), clips, files in zip(loaded, per_rig, paths):
         for clip, path in zip(clips, files):
-            io.save_like(path, clip, asset, source_file, name="unimate")
+            io.save_like(path, clip, asset, source_file, name="unimate",
+                         replace=args.replace_animations)
     timings["write"] = time.perf_counter() - t1
     if preview is not None:
         t1 = time.perf_counter()
@@ -485,5 +574,5 @@ def _held_converted(args, prompts, paths, previews, mode: str, at=None) -> int:
     for key in ("text", "sample", "decode"):
         timings[key] = animator.timings.get(key, 0.0)
     titles = [pr for pr in prompts for _ in range(args.samples)]
-    _write(paths, clips, asset, source_file, previews, titles, timings, t0)
+    _write(paths, clips, asset, source_file, previews, titles, timings, t0, args.replace_animations)
     return 0

@@ -108,6 +108,9 @@ class Animator:
         order; a chain's report per sample pools its segments); empty with foot_lock off.
       timings: seconds per stage of the last call (rig, text, compile, sample, decode, and
         foot_lock when on; decode excludes it).
+      progress: None, or a function of one string called after every sampler call of
+        `generate` (and every window of a windowed application) with a line such as "sampled 3
+        clips of 60 frames in 8.1 s" (the commands print it to stderr with the elapsed time).
     """
 
     def __init__(self, model_file, *, root_trajectory=None, ground_clamp: bool = True,
@@ -134,6 +137,7 @@ class Animator:
         self.ground_clamp = bool(ground_clamp)  # `post.clamp_to_ground` in the canonical frame
         self.foot_lock = bool(foot_lock)  # `post.foot_lock` in the canonical frame, after the clamp
         self.last_foot_lock: list = []
+        self.progress = None
 
     @classmethod
     def load(cls, checkpoint=None, **kw) -> "Animator":
@@ -148,6 +152,16 @@ class Animator:
         if self._text is None:  # the trainer's text source: same encoder, width check and cache
             self._text = text_interface(self.config)
         return self._text
+
+    @property
+    def window(self) -> int:
+        """Frames the model was trained on (one sampler window; longer clips chain windows)."""
+        return int(self.config.model.num_frames)
+
+    def report(self, line: str) -> None:
+        """Hands one progress line to `progress` (nothing when it is None)."""
+        if self.progress is not None:
+            self.progress(line)
 
     @property
     def max_joints(self) -> int:
@@ -198,13 +212,15 @@ class Animator:
 
     # ------------------------------------------------------------------ sampling
     def generate(self, requests: Sequence[Request], *, steps: int | None = None,
-                 cfg: float | None = None, batch_size: int | None = None) -> list:
+                 cfg: float | None = None, batch_size: int | None = None,
+                 label: str | None = None) -> list:
         """Clips (source-frame `Animation`s, in request order) for `requests`.
 
         Requests are grouped by (joint bucket, frames); each group runs as ONE sampler call of
         batch `len(group)`, or in chunks of `batch_size`. A shorter last chunk is padded by
         repetition to the next power of two (at most `batch_size`): a group of 3 runs at batch 4,
-        not 16, and a bucket compiles at most log2(batch_size) + 1 batch shapes.
+        not 16, and a bucket compiles at most log2(batch_size) + 1 batch shapes. After each
+        sampler call one line goes to `progress` (prefixed by `label`, e.g. "window 2/4").
         """
         mc = self.config.model
         steps = int(steps or self.config.sampling.num_steps)
@@ -231,9 +247,13 @@ class Animator:
             groups.setdefault((r.rig.bucket, t), []).append(i)
         out: list = [None] * len(requests)
         locks: list = [None] * len(requests)
+        calls = sum(-(-len(m) // (batch_size or len(m))) for m in groups.values())
+        call = 0
         for (bucket, t), members in groups.items():
             size = batch_size or len(members)
             for start in range(0, len(members), size):
+                call += 1
+                t_call = time.perf_counter()
                 chunk = members[start:start + size]
                 padded = min(size, 1 << (len(chunk) - 1).bit_length())  # no-op for a full chunk
                 rows = chunk + [chunk[-1]] * (padded - len(chunk))
@@ -254,6 +274,11 @@ class Animator:
                         timings["foot_lock"] += locks[i].seconds
                         timings["decode"] -= locks[i].seconds
                 timings["decode"] += time.perf_counter() - t1
+                if self.progress is not None:
+                    self.report((f"{label}: " if label else "") + f"sampled {len(chunk)} clip"
+                                + ("s" if len(chunk) > 1 else "") + f" of {t} frames"
+                                + (f" (call {call}/{calls})" if calls > 1 else "")
+                                + f" in {time.perf_counter() - t_call:.1f} s")
         self.timings = timings
         self.last_foot_lock = locks if self.foot_lock else []
         return out

@@ -1,13 +1,18 @@
 """One sampler output -> one clip in the asset's own frame: de-normalise, hold the known
-entries, decode the features (`motion.decode`), pin a held root, clamp to the ground, lock the
-feet (optional), and map the canonical frame back to the asset's (`Canonical.to_source`)."""
+entries, decode the features (`motion.decode`), pin a held root, ground the clip, lock the feet
+(optional), and map the canonical frame back to the asset's (`Canonical.to_source`).
+
+Grounding (`post.clamp_to_ground`) is against the motion: the request's `ground` (the floor of
+the clip an application holds values of) or where the asset's own clip stands; with held root
+frames each run of free frames is grounded on its own floor, the shift fading in over
+`post.GROUND_RAMP` frames from the held ones, which stay exact."""
 from __future__ import annotations
 
 import numpy as np
 
 from unimate_jax import motion
 from unimate_jax.inference.request import AnimateError, Request
-from unimate_jax.post import clamp_to_ground, lock_and_measure, rig_ground_level
+from unimate_jax.post import GROUND_RAMP, clamp_to_ground, lock_and_measure, rig_ground_level
 
 
 def pin_root(root: np.ndarray, target: np.ndarray, held: np.ndarray) -> np.ndarray:
@@ -45,8 +50,9 @@ def decode_clip(x: np.ndarray, request: Request, stats, *, root_trajectory: str 
                          root=root_trajectory)
     if held_root.any():
         anim = anim.replace(root_positions=pin_root(anim.root_positions, feats[:, 0, :3], held_root))
-    if ground_clamp:  # canonical frame, y up: the floor where the asset's own clip stands
-        anim, _ = clamp_to_ground(anim, rig_ground_level(rig), hold_root=held_root)  # held roots stay
+    if ground_clamp:  # canonical frame, y up: the floor of the held motion, else the asset's clip
+        level = rig_ground_level(rig) if request.ground is None else float(request.ground)
+        anim, _ = clamp_to_ground(anim, level, hold_root=held_root, ramp=GROUND_RAMP)  # held roots stay
     report = None
     if foot_lock:  # canonical frame, y up; held entries are skipped (bit-exact)
         hold = None if request.known is None else np.asarray(request.known_mask, bool)

@@ -61,6 +61,9 @@ class Request:
         decoded there, and the root is pinned at frames whose root is held).
       frame: the clip's canonical frame as a `motion.CanonicalTransform` of the asset's frame
         (None: the rig's rest frame, `rig.canonical.transform`); decoding maps back with it.
+      ground: the height (canonical frame, y up) the clip is grounded at (`post.clamp_to_ground`):
+        the floor of the motion the held values come from (`post.motion_floor`); None: where
+        the asset stands (`post.rig_ground_level`).
     """
 
     rig: Rig
@@ -71,3 +74,4 @@ class Request:
     known: np.ndarray | None = dataclasses.field(default=None, compare=False)
     known_mask: np.ndarray | None = dataclasses.field(default=None, compare=False)
     frame: object = dataclasses.field(default=None, compare=False)
+    ground: float | None = dataclasses.field(default=None, compare=False)

@@ -1,0 +1,182 @@
+"""Clips longer than the model's window: overlapping windows of the trained length, joined as
+the expansion chain joins its segments (`applications.expansion`).
+
+A clip of N > T frames (T: what the model was trained on, `Animator.window`) is generated as
+n = 1 + ceil((N - T) / (T - K)) windows of T frames whose starts are spread evenly over
+[0, N - T] (`window_starts`), so each window overlaps the one before by at least K frames
+(default `expansion.default_overlap(T)`, 10 of 60) and every window has the same shape (one
+compiled sampler). Window 1 is the single-window request of the application (its held values,
+its anchor). Window i > 1 is generated in the canonical frame anchored at its first frame of the
+clip so far (root position and facing carry over, `frames.clip_frame`), holding
+
+  - its overlap with the clip so far, on every joint (the frames it continues), and
+  - the application's own held values inside it (an edit's kept joints, keyframes), taken from
+    the source motion (`Plan.source`, `Plan.source_index`) and re-expressed in its frame;
+
+its first `blend` generated frames after the overlap are eased onto the held motion
+(`expansion.blend_join`; held entries get no offset and stay exact) and its frames after the
+overlap are appended. The seams (`Plan.joins`, the first generated frame after each overlap)
+are measured as chain joins (`expansion.join_report`, bar `expansion.JOIN_BAR`). Windows run
+one after the other (each needs the one before); the requests of a plan (prompts x samples) go
+into one sampler call per window.
+
+    plan = apps.long_plan(animator, rig, "walks forward", 180)   # 4 windows of 60
+    clips = plan.run(animator)
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from unimate_jax.animation import Animation
+from unimate_jax.applications.expansion import _add, blend_join, default_overlap
+from unimate_jax.applications.frames import ApplicationError, clip_frame, known_features, rest_clip
+from unimate_jax.applications.plan import Plan
+
+
+def window_starts(frames: int, window: int, overlap: int | None = None) -> list[int]:
+    """First frame of each `window`-frame window of an N = `frames` clip (module docstring):
+    [0] when N <= window, else n evenly spread starts ending at N - window, consecutive windows
+    overlapping by at least `overlap` (default `default_overlap(window)`) frames."""
+    frames, window = int(frames), int(window)
+    k = default_overlap(window) if overlap is None else int(overlap)
+    if frames <= window:
+        return [0]
+    if not 1 <= k < window:
+        raise ApplicationError(f"overlap must be in [1, {window - 1}] for {window}-frame windows, got {k}")
+    n = 1 + -(-(frames - window) // (window - k))
+    return [i * (frames - window) // (n - 1) for i in range(n)]
+
+
+def default_blend(window: int, overlap: int) -> int:
+    return min(default_overlap(window), window - overlap)
+
+
+def describe(plan: Plan) -> str:
+    """One line: 'N frames: n chained windows of T (overlaps a..b frames, then m blended)'."""
+    t, starts = plan.window, plan.starts
+    if len(starts) == 1:
+        return f"{plan.frames} frames: one window"
+    ks = [a + t - b for a, b in zip(starts, starts[1:])]
+    held = f"{ks[0]}" if min(ks) == max(ks) else f"{min(ks)}..{max(ks)}"
+    return (f"{plan.frames} frames: {len(starts)} chained windows of {t} (starting at frames "
+            f"{', '.join(map(str, starts))}; {held} frames held from the previous window at each "
+            f"seam, then {plan.blend} blended)")
+
+
+def windowed_plan(animator, rig, prompts, frames: int, *, first, reference=None, mask=None,
+                  source=None, source_index=None, overlap=None, blend=None, seed: int = 0,
+                  samples: int = 1, ground=None) -> Plan:
+    """A `Plan` over `frames` frames in windows of `animator.window` (one window of `frames`
+    when that is not longer).
+
+    first: a function of the window length T -> (known (T, J, 12), known mask (T, J), canonical
+    frame transform) of the first window's requests (Nones: nothing held, the rest frame);
+    reference, mask: as `Plan` (default: nothing held, the rest pose as placeholder); source,
+    source_index: as `Plan`; ground: `Request.ground` of every request.
+    """
+    from unimate_jax.inference.request import Request
+
+    frames = int(frames)
+    t = min(animator.window, frames)
+    starts = window_starts(frames, t, overlap)
+    k = min(a + t - b for a, b in zip(starts, starts[1:])) if len(starts) > 1 else t
+    m = default_blend(t, k) if blend is None else int(blend)
+    if len(starts) == 1:
+        m = 0
+    elif not 0 <= m <= t - k:
+        raise ApplicationError(f"blend must be in [0, {t - k}] (the frames after the overlap), got {m}")
+    j = rig.num_joints
+    mask = np.zeros((frames, j), bool) if mask is None else np.asarray(mask, bool)
+    reference = rest_clip(rig, frames) if reference is None else reference
+    known, kmask, transform = first(t)
+    reqs = [Request(rig, p, seed, s, t, known, kmask, transform, ground)
+            for p in prompts for s in range(samples)]
+    return Plan(reqs, reference, mask, tuple(starts), m, source,
+                None if source_index is None else np.asarray(source_index, int))
+
+
+def long_plan(animator, rig, prompts, frames: int, *, overlap=None, blend=None, seed: int = 0,
+              samples: int = 1) -> Plan:
+    """The plan of `animate_long`: each prompt in every window, nothing held but the overlaps."""
+    from unimate_jax.applications.keyframes import _prompts, _rig
+
+    rig = _rig(animator, rig)
+    prompts = _prompts(prompts)
+    if samples < 1:
+        raise ApplicationError(f"samples must be >= 1, got {samples}")
+    if int(frames) < 2:
+        raise ApplicationError(f"frames must be >= 2, got {frames}")
+    return windowed_plan(animator, rig, prompts, int(frames), first=lambda t: (None, None, None),
+                         overlap=overlap, blend=blend, seed=seed, samples=samples)
+
+
+def animate_long(animator, asset, prompts, frames: int, *, overlap=None, blend=None, seed: int = 0,
+                 samples: int = 1, steps=None, cfg=None) -> list[Animation]:
+    """`samples` clips per prompt (prompt-major, as `Animator.animate`) of `frames` frames, longer
+    than the model's window: chained windows of the same prompt (module docstring). Window i of
+    sample k starts from the noise of (seed + i, k)."""
+    return long_plan(animator, asset, prompts, frames, overlap=overlap, blend=blend, seed=seed,
+                     samples=samples).run(animator, steps, cfg)
+
+
+def _slice(clip: Animation, a: int, b: int) -> Animation:
+    return clip.replace(rotations=clip.rotations[a:b], root_positions=clip.root_positions[a:b],
+                        local_translations=None)
+
+
+def _source_features(animator, rig, plan: Plan, transform, a: int, b: int) -> np.ndarray:
+    """(b - a, J, 12) normalised features of the source frames held at clip frames a .. b-1 in
+    the frame `transform` (zeros where nothing is held); velocities from the source's own next
+    frame, as a single-window plan has them."""
+    out = np.zeros((b - a, rig.num_joints, 12))
+    if plan.source is None:
+        return out
+    idx = plan.source_index[a:b]
+    sel = idx >= 0
+    if sel.any():
+        lo, hi = int(idx[sel].min()), min(int(idx[sel].max()) + 2, plan.source.num_frames)
+        feats = known_features(animator, rig, _slice(plan.source, lo, hi), transform)
+        out[sel] = feats[idx[sel] - lo]
+    return out
+
+
+def run_windows(animator, plan: Plan, *, steps=None, cfg=None) -> list[Animation]:
+    """The clips of a windowed `Plan` (module docstring), `plan.frames` frames each, in request
+    order; `animator.timings` and `last_foot_lock` pool the windows."""
+    from unimate_jax.inference.request import Request
+
+    reqs, t, n = plan.requests, plan.window, len(plan.starts)
+    rig = reqs[0].rig
+    timings: dict[str, float] = {}
+    clips = animator.generate(reqs, steps=steps, cfg=cfg, label=f"window 1/{n}")
+    _add(timings, animator.timings)
+    locks = [[r] for r in animator.last_foot_lock]
+    for i in range(1, n):
+        s, end = plan.starts[i], plan.starts[i - 1] + t
+        k = end - s
+        mask = plan.mask[s:s + t].copy()
+        mask[:k] = True  # the overlap, every joint
+        window = []
+        for r, clip in zip(reqs, clips):
+            transform = clip_frame(rig, clip, s)
+            known = np.zeros((t, rig.num_joints, 12))
+            known[:k] = known_features(animator, rig, _slice(clip, s, end), transform)
+            known[k:] = _source_features(animator, rig, plan, transform, end, s + t)
+            window.append(Request(rig, r.prompt, r.seed + i, r.sample, t, known, mask, transform,
+                                  r.ground))
+        new = animator.generate(window, steps=steps, cfg=cfg, label=f"window {i + 1}/{n}")
+        _add(timings, animator.timings)
+        m = min(plan.blend, t - k)
+        for c, (clip, seg) in enumerate(zip(clips, new)):
+            seg = blend_join(seg, k, m, (clip.rotations[s - 1], clip.root_positions[s - 1]), hold=mask)
+            clips[c] = clip.replace(rotations=np.concatenate([clip.rotations[:end], seg.rotations[k:]]),
+                                    root_positions=np.concatenate([clip.root_positions[:end],
+                                                                   seg.root_positions[k:]]))
+        for lk, r in zip(locks, animator.last_foot_lock):
+            lk.append(r)
+    animator.timings = timings
+    if locks:
+        from unimate_jax.post import FootLockReport
+
+        animator.last_foot_lock = [FootLockReport.combine(lk) for lk in locks]
+    return clips
