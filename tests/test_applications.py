@@ -149,6 +149,22 @@ def test_edit_keeps_every_other_joint_exactly(animator, chicken_rig, walk, group
                                    kinematics.world_positions(walk)[30:38, legs], atol=1e-9 * 50)
 
 
+def test_edit_grounds_on_the_motion_it_edits_not_on_the_asset(animator, tmp_path):
+    from unimate_jax.post import motion_floor, rig_ground_level
+
+    src = io.load_gltf(_demo_clip_glb(tmp_path)).animations[-1]
+    raised = src.replace(root_positions=src.root_positions + [0, 40.0, 0])  # on a box 40 units up
+    rig = animator.prepare(DEMO_GLB)  # a GLB without a clip: its ground is its rest pose's floor
+    plan = apps.edit_plan(animator, rig, raised, "lower_body", "walks", frames=8)
+    assert not plan.mask[:, 0].any()  # the root is resampled, so grounding moves it
+    assert plan.requests[0].ground == pytest.approx(rig_ground_level(rig, raised))
+    clip, = plan.run(animator, steps=2)
+    floor = motion_floor(kinematics.world_positions(clip))
+    size = rig.skeleton.diameter()
+    assert floor == pytest.approx(motion_floor(kinematics.world_positions(raised)), abs=0.02 * size)
+    assert floor > 30.0  # not on the asset's rest floor (y = 0)
+
+
 # ----------------------------------------------------------------------------- joint groups
 def test_joint_groups_mean_the_same_on_mixamo_and_truebones_rigs():
     from unimate_jax.data import zoo

@@ -106,6 +106,11 @@ def animate_converted(args, src, paths, previews) -> int:
     if args.chain:
         raise common.CommandError("--chain (motion expansion) is not supported for converted "
                                   "models yet")
+    for flag, value in (("--overlap", args.overlap), ("--blend", args.blend),
+                        ("--single-window", args.single_window or None)):
+        if value is not None:
+            raise common.CommandError(f"{flag} is not supported for converted models (they "
+                                      "generate one 60-frame window)")
     common.check_official_args(args)
     timings = {}
     t0 = time.perf_counter()
