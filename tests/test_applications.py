@@ -412,6 +412,13 @@ def test_a_long_inbetween_holds_its_keyframes_in_every_window(animator, chicken_
     np.testing.assert_allclose(kinematics.world_positions(clip)[[0, 40, 89]],
                                kinematics.world_positions(walk)[[0, 40, 89]], atol=1e-9 * 50)
     _seams_within_bar(clip, plan)
+    # Generated frames stand on the source walk's floor or above, seam blends included.
+    from unimate_jax.post import motion_floor
+
+    free = np.ones(90, bool)
+    free[[0, 40, 89]] = False
+    low = kinematics.world_positions(clip)[..., 1].min(axis=1)
+    assert low[free].min() >= motion_floor(kinematics.world_positions(walk)) - 1e-9 * 50
     single = apps.inbetween_plan(animator, chicken_rig, "walks", walk, [0, 20], single_window=True)
     assert single.starts == (0,) and single.requests[0].frames == 21
     with pytest.raises(AnimateError, match="frames must be in"):

@@ -123,7 +123,7 @@ def test_edit_of_a_motion_longer_than_the_window_runs_in_windows(capsys, tiny_mo
     np.testing.assert_allclose(got[:, kept], ref[:, kept], atol=1e-5 * SIZE)
 
 
-def test_animate_frames_beyond_the_window_chains_windows_of_the_prompt(capsys, tiny_model, tmp_path):
+def test_animate_frames_beyond_the_window_chains_windows_of_the_prompt(capsys, tiny_model, tmp_path, walk):
     out = tmp_path / "long.bvh"
     rc, stdout, err = run(capsys, "animate", "--asset", CHICKEN_BVH, "--prompt", "walks forward",
                           "--frames", 20, "--out", out, "--quiet", *common(tiny_model))
@@ -132,6 +132,12 @@ def test_animate_frames_beyond_the_window_chains_windows_of_the_prompt(capsys, t
     assert "seams (clip 0) at frames [8, 14]: velocity jump / median" in stdout
     assert "progress:" not in err  # --quiet
     assert io.load_bvh(out).num_frames == 20
+    # Grounded as one clip: no frame below the floor of the chicken's own walk (the seam blends
+    # are raised out of it too).
+    from unimate_jax.post import motion_floor
+
+    floor = motion_floor(kinematics.world_positions(walk))
+    assert positions(out)[..., 1].min() >= floor - 1e-6 * SIZE
     # --single-window: the old single 20-frame window, no seams.
     one = tmp_path / "one.bvh"
     rc, stdout, err = run(capsys, "animate", "--asset", CHICKEN_BVH, "--prompt", "walks forward",

@@ -121,8 +121,10 @@ def chain_segments(animator, asset, prompts, *, frames: int | None = None, overl
             known[:k] = known_features(animator, rig, prev, transform)[t - k:]
             reqs.append(Request(rig, prompt, seed + i, s, t, known, mask, transform))
         new = animator.generate(reqs, steps=steps, cfg=cfg, label=f"segment {i + 1}/{n}")
-        segs = [blend_join(s, k, m, (prev.rotations[t - k - 1], prev.root_positions[t - k - 1]))
-                for s, prev in zip(new, segs)]
+        segs = [_unsink(animator, r, blend_join(s, k, m, (prev.rotations[t - k - 1],
+                                                          prev.root_positions[t - k - 1])),
+                        range(k, k + m), mask[:, 0])
+                for s, prev, r in zip(new, segs, reqs)]
         _add(timings, animator.timings)
         for o, s in zip(out, segs):
             o.append(s)
@@ -180,6 +182,19 @@ def blend_join(segment: Animation, start: int, frames: int, before=None, hold=No
     q[start:start + n] = eased if hold is None else np.where(keep[..., None], q[start:start + n], eased)
     p[start:start + n] += shift
     return segment.replace(rotations=q, root_positions=p)
+
+
+def _unsink(animator, request, clip: Animation, frames, hold_root) -> Animation:
+    """The blended frames raised out of the floor the window was grounded on (the blend moves the
+    root towards the held motion's continuation, which can dip below it)."""
+    from unimate_jax.post import raise_out_of_floor, rig_ground_level
+
+    if not animator.ground_clamp or not len(frames):
+        return clip
+    rig = request.rig
+    level = rig_ground_level(rig) if request.ground is None else request.ground
+    return raise_out_of_floor(clip, level, request.frame or rig.canonical.transform, frames,
+                              hold_root)
 
 
 def _add(total: dict, part: dict) -> None:

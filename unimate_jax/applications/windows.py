@@ -28,7 +28,7 @@ from __future__ import annotations
 import numpy as np
 
 from unimate_jax.animation import Animation
-from unimate_jax.applications.expansion import _add, blend_join, default_overlap
+from unimate_jax.applications.expansion import _add, _unsink, blend_join, default_overlap
 from unimate_jax.applications.frames import ApplicationError, clip_frame, known_features, rest_clip
 from unimate_jax.applications.plan import Plan
 
@@ -167,8 +167,9 @@ def run_windows(animator, plan: Plan, *, steps=None, cfg=None) -> list[Animation
         new = animator.generate(window, steps=steps, cfg=cfg, label=f"window {i + 1}/{n}")
         _add(timings, animator.timings)
         m = min(plan.blend, t - k)
-        for c, (clip, seg) in enumerate(zip(clips, new)):
+        for c, (clip, seg, req) in enumerate(zip(clips, new, window)):
             seg = blend_join(seg, k, m, (clip.rotations[s - 1], clip.root_positions[s - 1]), hold=mask)
+            seg = _unsink(animator, req, seg, range(k, k + m), mask[:, 0])
             clips[c] = clip.replace(rotations=np.concatenate([clip.rotations[:end], seg.rotations[k:]]),
                                     root_positions=np.concatenate([clip.root_positions[:end],
                                                                    seg.root_positions[k:]]))

@@ -6,7 +6,10 @@ and joint selections before the model is loaded, and writes nothing before the c
 bad input is one `error:` line and exit code 2 (`cli.main`), and outputs are written atomically,
 so an existing file is never damaged by a failed run. The library side is
 `unimate_jax.applications`. `--foot-lock` works on every command here as on `unimate animate`:
-held poses and joints are skipped by the foot locking, so they stay exact.
+held poses and joints are skipped by the foot locking, so they stay exact. Clips longer than the
+model's window run in overlapping windows (`applications.windows`; `--single-window` for one
+long window, `--overlap/--blend` for the seams), and every command prints one progress line per
+sampler call to stderr (`set_progress`; `--quiet` for none).
 """
 from __future__ import annotations
 

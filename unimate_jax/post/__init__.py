@@ -2,8 +2,8 @@
 from unimate_jax.post.foot_lock import (ContactSegment, FootLockError, FootLockInfo, FootLockReport, contact_joints,
                                         foot_lock, lock_and_measure)
 from unimate_jax.post.ground import (GROUND_RAMP, clamp_to_ground, ground_level, motion_floor,
-                                    rig_ground_level)
+                                    raise_out_of_floor, rig_ground_level)
 
 __all__ = ["GROUND_RAMP", "ContactSegment", "FootLockError", "FootLockInfo", "FootLockReport", "clamp_to_ground",
            "contact_joints", "foot_lock", "ground_level", "lock_and_measure", "motion_floor",
-           "rig_ground_level"]
+           "raise_out_of_floor", "rig_ground_level"]

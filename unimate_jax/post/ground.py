@@ -117,6 +117,29 @@ def run_shifts(low, held, level: float, ramp: int) -> np.ndarray:
     return out
 
 
+def raise_out_of_floor(animation, level: float, transform, frames=None, hold_root=None):
+    """A source-frame clip whose frames go below `level` (a height in the canonical frame
+    `transform`, a `motion.CanonicalTransform`) raised to it along the canonical up axis; for
+    edits made after grounding (the seam blends of chained clips). Only the root moves; frames
+    in `hold_root` (T,) bool and outside `frames` (indices; default all) are left as they are."""
+    from unimate_jax import kinematics
+
+    t = animation.num_frames
+    sel = np.zeros(t, bool)
+    sel[np.arange(t) if frames is None else np.asarray(frames, int)] = True
+    if hold_root is not None:
+        sel &= ~np.asarray(hold_root, bool)
+    if not sel.any():
+        return animation
+    heights = transform.apply(kinematics.world_positions(animation))[..., 1].min(axis=1)
+    lift = np.where(sel, np.maximum(float(level) - heights, 0.0), 0.0)
+    if not lift.any():
+        return animation
+    # A canonical rise of d is a source displacement of d * G[1] / scale (the yaw keeps y).
+    root = animation.root_positions + (lift / transform.scale)[:, None] * np.asarray(transform.up)[1]
+    return animation.replace(root_positions=root)
+
+
 def rig_ground_level(rig, clip=None) -> float:
     """`ground_level` of a prepared rig (`inference.Rig`) in its canonical frame (y up).
 
