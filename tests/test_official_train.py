@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import pathlib
+import shutil
 
 import jax
 import jax.numpy as jnp
@@ -173,9 +174,13 @@ def test_finetune_resume_export(setup):
     assert [r["step"] for r in lines] == [1, 2, 3, 4]
     assert all(np.isfinite(r["loss"]) and r["loss"] > 0 for r in lines)
     assert all(r["loss_geo"] > 0 and r["loss_smooth"] > 0 for r in lines)
-    # killed after step 2 (its checkpoint), restarted: exactly the uninterrupted run
-    part = ot.finetune(run_config(clips, 2), tmp / "part", model_path, stream=None)
-    assert part.step == 2
+    # Killed after step 2's checkpoint: the workdir as the kill leaves it (checkpoint 4 never
+    # written, metrics of later steps possibly there), made by copying the finished run; the
+    # restart, with the same config, is exactly the uninterrupted run.
+    assert sorted(int(p.name) for p in (tmp / "full" / "checkpoints").iterdir()
+                  if p.name.isdigit()) == [2, 4]
+    shutil.copytree(tmp / "full", tmp / "part")
+    shutil.rmtree(tmp / "part" / "checkpoints" / "4")
     resumed = ot.finetune(run_config(clips, 4), tmp / "part", model_path, stream=None)
     assert resumed.start_step == 2
     for a, b in zip(jax.tree.leaves(full.state.params), jax.tree.leaves(resumed.state.params)):

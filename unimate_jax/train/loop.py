@@ -198,12 +198,20 @@ def _save_run_files(workdir: pathlib.Path, config, stats) -> None:
     stats.save(workdir / "stats.json")
 
 
-def run_steps(config, run: Setup, state, batches, start: int, steps: int, ckpt, writer):
+def _batch_shape_and_tokens(batch) -> tuple[tuple, int]:
+    return tuple(batch.motion.x1.shape), task.tokens_in(batch)
+
+
+def run_steps(config, run: Setup, state, batches, start: int, steps: int, ckpt, writer, *,
+              check=validate, shape_and_tokens=_batch_shape_and_tokens):
     """The hot loop: dispatch steps asynchronously, sync only at log/checkpoint steps.
 
     Steps `start` .. `steps - 1` on `batches` (host batches); `run` gives the mesh and
     `run.step_fn(batch, ema_max_decay)` (a `Setup`, or anything with those two), `ckpt` saves
-    (`Checkpointer`), `writer` logs (`MetricsWriter`). Returns (state, the last logged metrics).
+    (`Checkpointer`), `writer` logs (`MetricsWriter`). `check(local_batch, config)` validates the
+    first batch, `shape_and_tokens(batch)` gives its motion shape and padded token count (other
+    batch types, such as the released models' dict batches, pass their own). Returns (state, the
+    last logged metrics).
     """
     tc = config.train
     fn = None
@@ -217,18 +225,18 @@ def run_steps(config, run: Setup, state, batches, start: int, steps: int, ckpt, 
             # Host-side shape/dtype checks of the first batch (cheap, numpy only): a data
             # pipeline that disagrees with the model config fails with the field's name here,
             # not with an XLA shape error from inside the compiled step.
-            validate(local, config)
+            check(local, config)
         batch = shd.global_batch_from_local(local, run.mesh)
         if fn is None:  # one jitted function; its cache holds one executable per joint bucket
             fn = run.step_fn(batch, float(tc.ema_max_decay))
-        shape = tuple(batch.motion.x1.shape)
+        shape, batch_tokens = shape_and_tokens(batch)
         if shape not in compiled_shapes:  # the first step of each bucket pays for a compile
             compiled_shapes.add(shape)
             print(f"step {step + 1}: compiling the train step for batch shape {shape} "
                   "(once per joint bucket)", file=sys.stderr, flush=True)
         state, metrics = fn(state, batch)
         pending.append((step, metrics))
-        tokens += task.tokens_in(batch)
+        tokens += batch_tokens
         done = step + 1
         log = done % tc.log_every == 0 or done == steps
         save = done % tc.checkpoint_every == 0 or done == steps

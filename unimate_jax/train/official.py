@@ -24,9 +24,8 @@ import dataclasses
 import json
 import pathlib
 import sys
-import time
 from collections import OrderedDict
-from typing import Any, Callable, Sequence
+from typing import Any, Sequence
 
 import flax.linen as nn
 import jax
@@ -35,6 +34,28 @@ import numpy as np
 
 from unimate_jax.errors import UnimateError
 from unimate_jax.fileio import atomic_write_text
+from unimate_jax.inference.model_file import ModelFileError
+from unimate_jax import io
+from unimate_jax.model.fingerprint import fingerprint
+from unimate_jax.official import condition, load, model_file
+from unimate_jax.official.condition import caption, model_limits
+from unimate_jax.official.family import model_config
+from unimate_jax.official.forward import apply
+from unimate_jax.official.model_file import read_meta
+from unimate_jax.official.params import from_state_dict, state_dict_shapes
+from unimate_jax.official.representation import WINDOW, canonical_motion, encode, features
+from unimate_jax.official.text import FlanT5
+from unimate_jax.text.hashing import HashingTextEncoder
+from unimate_jax.train import sharding as shd, task
+from unimate_jax.train.checkpoint import Checkpointer
+from unimate_jax.train.config import add_sections
+from unimate_jax.train.loop import TrainResult, run_steps
+from unimate_jax.train.metrics import MetricsWriter
+from unimate_jax.train.optimizer import make_optimizer, make_schedule
+from unimate_jax.train.state import TrainState, init_state
+from unimate_jax.train.step import jit_train_step, make_train_step
+from unimate_jax.train.task import zoo_dataset_dir
+
 
 OFFICIAL_FILE = "official.json"        # beside the checkpoints: what `export` needs
 MOTION_SUFFIXES = (".bvh", ".glb", ".gltf", ".fbx")
@@ -115,7 +136,6 @@ MODEL_KEYS = ("tpos_first_frame", "tpos_first_frame_parents", "n_joints", "motio
 def make_loss_fn(model_cfg, weights: dict):
     """`loss_fn(params, batch, rng) -> (loss, terms)` for the train step: the batch mean of
     `loss_terms` with t ~ U[0, 1), x0 ~ N(0, I) and caption dropout p = cond_mask_prob."""
-    from unimate_jax.official.forward import apply
 
     lg, ls, p = (float(weights[k]) for k in ("lambda_geo", "lambda_smooth", "cond_mask_prob"))
 
@@ -152,7 +172,6 @@ def to_state_dict(params, model_cfg) -> "OrderedDict[str, np.ndarray]":
     every official entry gets its flat index, then its tensor number, and each of our entries
     says where it came from. Every official entry must be reached (copies from their source).
     """
-    from unimate_jax.official.params import from_state_dict, state_dict_shapes
 
     shapes = state_dict_shapes(model_cfg)
     names = list(shapes)
@@ -210,9 +229,6 @@ def load_init(path, config=None):
     section (or None) takes the file's model and keeps its own train/data/mesh sections; missing
     sections get their defaults.
     """
-    from unimate_jax.official import load
-    from unimate_jax.official.model_file import read_meta
-    from unimate_jax.train.config import add_sections
 
     model = load(path)
     meta = read_meta(path)
@@ -282,8 +298,7 @@ def _captions(folder: pathlib.Path) -> dict:
 
 
 def _animations(path: pathlib.Path):
-    from unimate_jax.io import load
-    return list(load(path).animations)
+    return list(io.load(path).animations)
 
 
 def _text_fns(text):
@@ -306,9 +321,6 @@ def check_normalization(model, normalization: str | None = None) -> str:
 
 def load_clips(folder, model, text, normalization: str | None = None, stream=sys.stderr) -> list[Clip]:
     """Every clip of the motion files under `folder` the model can take, conditioned."""
-    from unimate_jax.official import condition
-    from unimate_jax.official.condition import caption, model_limits
-    from unimate_jax.official.representation import canonical_motion, features
 
     normalization = check_normalization(model, normalization)
     folder = pathlib.Path(folder)
@@ -373,8 +385,6 @@ class Batches:
         return b
 
     def batch_at(self, step: int) -> dict:
-        from unimate_jax.official.representation import encode
-        from unimate_jax.official.representation import WINDOW
 
         rng = np.random.default_rng([self.seed, int(step)])
         idx = rng.integers(len(self.clips), size=self.batch)
@@ -421,9 +431,7 @@ def text_source(config, text_encoder=None):
     at the model's width (tests)."""
     mc = config.model
     if config.data.get("text_encoder") == "hashing" and not text_encoder:
-        from unimate_jax.text.hashing import HashingTextEncoder
         return HashingTextEncoder(dim=int(mc.text_dim))
-    from unimate_jax.official.text import FlanT5
     return FlanT5.load(text_encoder, width=int(mc.text_dim))
 
 
@@ -437,7 +445,6 @@ def data_folder(config) -> pathlib.Path:
         if not path.is_dir():
             raise FinetuneError(f"--data {path}: no such folder")
         return path
-    from unimate_jax.train.task import zoo_dataset_dir
     return zoo_dataset_dir(config).parent / "bvh"
 
 
@@ -448,15 +455,6 @@ def finetune(config, workdir, init_from, *, text=None, text_encoder=None,
     Resumes from the latest checkpoint in `workdir`; writes `official.json` (the release's
     config and statistics) beside `config.json` so that `export` can write a converted file.
     """
-    from unimate_jax.model.fingerprint import fingerprint
-    from unimate_jax.train import sharding as shd
-    from unimate_jax.train import task
-    from unimate_jax.train.checkpoint import Checkpointer
-    from unimate_jax.train.loop import TrainResult
-    from unimate_jax.train.metrics import MetricsWriter
-    from unimate_jax.train.optimizer import make_optimizer, make_schedule
-    from unimate_jax.train.state import TrainState, init_state
-    from unimate_jax.train.step import jit_train_step, make_train_step
 
     if stream == "stdout":
         stream = sys.stdout
@@ -537,7 +535,9 @@ def finetune(config, workdir, init_from, *, text=None, text_encoder=None,
             if pid == 0 and stream is not None:
                 print(f"fine-tuning {model.family} from {init_from} on {len(clips)} clips"
                       + (f", resuming from step {start}" if start else ""), file=stream, flush=True)
-            state, last = _run_steps(config, _Run(), state, batches, start, steps, ckpt, writer)
+            # Batches are built from the checked clips in the official layout, not `Batch`es.
+            state, last = run_steps(config, _Run(), state, batches, start, steps, ckpt, writer,
+                                    check=lambda *_: None, shape_and_tokens=_shape_and_tokens)
         return TrainResult(state, steps, start, last, str(workdir))
     finally:
         if writer is not None:
@@ -545,43 +545,11 @@ def finetune(config, workdir, init_from, *, text=None, text_encoder=None,
         ckpt.close()
 
 
-def _run_steps(config, run, state, batches, start, steps, ckpt, writer):
-    """`loop.run_steps` for dict batches (it reads `batch.motion` and validates `Batch`es)."""
-    from unimate_jax.train import sharding as shd
-    from unimate_jax.train.loop import NonFiniteError
-
-    tc = config.train
-    fn, pending, last_metrics = None, [], {}
-    last_time, last_logged, tokens = time.perf_counter(), start, 0
-    for step in range(start, steps):
-        batch = shd.global_batch_from_local(next(batches), run.mesh)
-        if fn is None:
-            fn = run.step_fn(batch, float(tc.ema_max_decay))
-        state, metrics = fn(state, batch)
-        pending.append((step, metrics))
-        b, j, _, t = batch["x1"].shape
-        tokens += b * (t + 1) * j
-        done = step + 1
-        log = done % tc.log_every == 0 or done == steps
-        save = done % tc.checkpoint_every == 0 or done == steps
-        if not (log or save):
-            continue
-        host = [{k: v.item() for k, v in m.items()} for m in jax.device_get([m for _, m in pending])]
-        for (s, _), m in zip(pending, host):
-            if not m.pop("finite", True):
-                raise NonFiniteError(
-                    f"non-finite loss or gradients at step {s + 1} (loss {m['loss']}); stopped "
-                    f"without saving, the last checkpoint (step {ckpt.latest_step()}) is intact")
-        now = time.perf_counter()
-        dt, n = max(now - last_time, 1e-9), done - last_logged
-        last_metrics = dict(host[-1], steps_per_s=n / dt, clips_per_s=n * tc.batch_size / dt,
-                            tokens_per_s=tokens / dt)
-        if log:
-            writer.write(done, last_metrics)
-        pending, last_time, last_logged, tokens = [], now, done, 0
-        if save:
-            ckpt.save(done, state, {"step": done}, force=True)
-    return state, last_metrics
+def _shape_and_tokens(batch) -> tuple[tuple, int]:
+    """The motion shape (B, J, 12, T) and the padded tokens B x (T + 1) x J (the rest-pose frame
+    is prepended) of a dict batch."""
+    b, j, _, t = batch["x1"].shape
+    return tuple(batch["x1"].shape), int(b * (t + 1) * j)
 
 
 # ----------------------------------------------------------------------------- export
@@ -591,16 +559,6 @@ def is_official_workdir(workdir) -> bool:
 
 def export(workdir, out, step: int | None = None) -> pathlib.Path:
     """The EMA params of a fine-tuning workdir as a converted model file (`official.load`s it)."""
-    from unimate_jax.inference.model_file import ModelFileError
-    from unimate_jax.official import model_file
-    from unimate_jax.official.family import model_config
-    from unimate_jax.train.checkpoint import Checkpointer
-    from unimate_jax.train.config import add_sections
-    from unimate_jax.train import sharding as shd
-    from unimate_jax.train import task
-    from unimate_jax.train.optimizer import make_optimizer
-    from unimate_jax.train.state import init_state
-    from unimate_jax.model.fingerprint import fingerprint
 
     workdir = pathlib.Path(workdir)
     record = json.loads((workdir / OFFICIAL_FILE).read_text())
