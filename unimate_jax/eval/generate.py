@@ -2,8 +2,8 @@
 
 Sample k uses seed `split seed + k` (the Truebones split: 10, 11, ...). The pairs go to
 `OUT/pairs.jsonl` and through the library side of `unimate sample`
-(`inference.batch.sample_pairs`) into `OUT/clips/`, which skips clips that exist, so an
-interrupted evaluation resumes. `OUT/manifest.json` records what the clips were made with, and
+(`inference.batch.sample_pairs`) into `OUT/clips/`, which skips the clips already made (the
+clip and its sidecar key are there), so an interrupted evaluation resumes. `OUT/manifest.json` records what the clips were made with, and
 a different setup in the same folder is refused.
 """
 from __future__ import annotations
@@ -69,7 +69,7 @@ def check_manifest(out: Path, manifest: dict) -> None:
 def generate(split: Split, pairs: Sequence[EvalPair], out, *, checkpoint=None, steps=None, cfg=None,
              batch_size: int = 16) -> list[Path]:
     """Writes OUT/pairs.jsonl and samples it into OUT/clips with `inference.batch.sample_pairs`
-    (existing clips are kept, and no model is loaded when every clip exists); returns the clip
+    (clips already made are kept, and no model is loaded when every clip is); returns the clip
     path of every pair. OUT/sampling.json adds up the clips sampled and the seconds it took
     (model load and compiles included) over every run that wrote to OUT (`sampling_cost`)."""
     out = Path(out)
@@ -78,14 +78,13 @@ def generate(split: Split, pairs: Sequence[EvalPair], out, *, checkpoint=None, s
     atomic_write_text(pairs_file, "".join(json.dumps(p.row) + "\n" for p in pairs))
     clips = out / "clips"
     paths = [clip_path(clips, k, p.row["asset"]) for k, p in enumerate(pairs)]
-    before = sum(p.is_file() for p in paths)
     t0 = time.perf_counter()
     # Read back from the file, as `unimate sample --pairs` reads it: the same checks and order.
-    batch.sample_pairs(lambda: load_animator(checkpoint), batch.read_pairs(pairs_file), clips,
+    report = batch.sample_pairs(lambda: load_animator(checkpoint), batch.read_pairs(pairs_file), clips,
                        batch_size=int(batch_size), steps=None if steps is None else int(steps),
                        cfg=None if cfg is None else float(cfg))
     seconds = time.perf_counter() - t0
-    sampled = sum(p.is_file() for p in paths) - before
+    sampled = report.sampled    # counts clips re-made over an old one (no or another key)
     if sampled:
         cost = sampling_cost(out) or {"clips": 0, "seconds": 0.0}
         atomic_write_json(out / "sampling.json", {"clips": cost["clips"] + sampled,
