@@ -17,9 +17,8 @@ it runs) and ours (float32 and bfloat16):
   - per Euler row, `step_over_forward_b2`: seconds per guided evaluation over the same side's
     batch-2 forward (about 1: a guided step is that forward plus elementwise work);
   - one dopri5 clip at the official tolerances (atol 1e-6, rtol 1e-3) with its number of
-    guided evaluations (`nfe`) (not in `--quick`: there the Euler row's seconds per guided
-    evaluation stand for it, since both sides take the same evaluations; nor the torch bf16
-    forward);
+    guided evaluations (`nfe`) (`--skip-dopri5` leaves it out; `--skip-torch-bf16` the
+    official bf16 forward);
   - each time also as a multiple of this machine's dense-matmul time: seconds x the f32 (or
     bf16) matmul rate measured just before and after it, in GFLOP (`matmul-GFLOP`), the figure
     that compares across machines; the official/ours ratio per row;
@@ -132,7 +131,7 @@ def run(args) -> dict:
                                       loss_type=tr.WeightType.NONE, train_eps=0, sample_eps=0))
     guided = off["cfg_wrapper"](tmodel, cfg_scale=CFG_SCALE)
     euler_steps = args.quick_steps if args.quick else GRID - 1
-    skip_dopri5 = args.skip_dopri5 or args.quick
+    skip_dopri5 = args.skip_dopri5
     scale = (GRID - 1) / euler_steps
     rows = {}
 
@@ -154,8 +153,8 @@ def run(args) -> dict:
             _, s, r = timed(lambda: sampler.sample_ode()(noise1, guided, cond=tc1)[-1])
             record("official_f32.dopri5_clip", s, r, nfe=len(calls) // 2, t_max=max(calls))
         hook.remove()
-        if args.quick:
-            res["official_bf16"] = "not run in --quick"
+        if args.skip_torch_bf16:
+            res["official_bf16"] = "not run (--skip-torch-bf16)"
         else:
             try:
                 tb = {k: (v.to(torch.bfloat16) if v.is_floating_point() else v) for k, v in tc.items()}
@@ -222,9 +221,10 @@ def main() -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=0, help="torch threads (default: every core)")
     p.add_argument("--quick", action="store_true",
-                   help="time --quick-steps Euler steps and scale to 49; no dopri5, no torch bf16")
+                   help="time --quick-steps Euler steps and scale to 49")
     p.add_argument("--quick-steps", type=int, default=1)
-    p.add_argument("--skip-dopri5", action="store_true")
+    p.add_argument("--skip-dopri5", action="store_true", help="no dopri5 clips")
+    p.add_argument("--skip-torch-bf16", action="store_true", help="no official bf16 forward")
     p.add_argument("--json", type=pathlib.Path, help="also write the results here")
     args = p.parse_args()
     res = run(args)

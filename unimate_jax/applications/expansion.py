@@ -27,6 +27,7 @@ from unimate_jax import kinematics
 from unimate_jax import rotations as rot
 from unimate_jax.animation import Animation
 from unimate_jax.applications.frames import ApplicationError, clip_frame, known_features
+from unimate_jax.post import FootLockReport
 from unimate_jax.applications.keyframes import _rig
 
 
@@ -103,12 +104,11 @@ def chain_segments(animator, asset, prompts, *, frames: int | None = None, overl
         raise ApplicationError(f"blend must be in [0, {t - k}] (the frames after the overlap), got {m}")
     for p in prompts:  # every prompt is checked before the first segment is sampled
         animator._check_prompt(p)
-    timings: dict[str, float] = {}
+    calls = SamplerCalls(animator)
     n = len(prompts)
     segs = animator.generate([Request(rig, prompts[0], seed, s, t) for s in range(samples)],
                              steps=steps, cfg=cfg, label=f"segment 1/{n}")
-    _add(timings, animator.timings)
-    locks = [[r] for r in animator.last_foot_lock]  # per sample, one FootLockReport per segment
+    calls.add()
     out = [[s] for s in segs]
     mask = np.zeros((t, rig.num_joints), bool)
     mask[:k] = True
@@ -125,16 +125,10 @@ def chain_segments(animator, asset, prompts, *, frames: int | None = None, overl
                                                           prev.root_positions[t - k - 1])),
                         range(k, k + m), mask[:, 0])
                 for s, prev, r in zip(new, segs, reqs)]
-        _add(timings, animator.timings)
+        calls.add()
         for o, s in zip(out, segs):
             o.append(s)
-        for lk, r in zip(locks, animator.last_foot_lock):
-            lk.append(r)
-    animator.timings = timings
-    if locks:
-        from unimate_jax.post import FootLockReport
-
-        animator.last_foot_lock = [FootLockReport.combine(lk) for lk in locks]
+    calls.finish()
     return out
 
 
@@ -197,9 +191,28 @@ def _unsink(animator, request, clip: Animation, frames, hold_root) -> Animation:
                               hold_root)
 
 
-def _add(total: dict, part: dict) -> None:
-    for key, v in part.items():
-        total[key] = total.get(key, 0.0) + v
+class SamplerCalls:
+    """Pools what several `animator.generate` calls report (`timings` summed, the foot-lock
+    reports combined per sample) and hands the pool back to the animator at `finish`."""
+
+    def __init__(self, animator):
+        self.animator, self.timings, self.locks = animator, {}, None
+
+    def add(self) -> None:
+        """Takes in the last call's `timings` and `last_foot_lock` (one report per sample)."""
+        for key, v in self.animator.timings.items():
+            self.timings[key] = self.timings.get(key, 0.0) + v
+        reports = self.animator.last_foot_lock
+        if self.locks is None:
+            self.locks = [[r] for r in reports]
+        else:
+            for lk, r in zip(self.locks, reports):
+                lk.append(r)
+
+    def finish(self) -> None:
+        self.animator.timings = self.timings
+        if self.locks:
+            self.animator.last_foot_lock = [FootLockReport.combine(lk) for lk in self.locks]
 
 
 def join_report(clip: Animation, joins, window: int = 0) -> dict:

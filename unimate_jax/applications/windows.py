@@ -28,7 +28,7 @@ from __future__ import annotations
 import numpy as np
 
 from unimate_jax.animation import Animation
-from unimate_jax.applications.expansion import _add, _unsink, blend_join, default_overlap
+from unimate_jax.applications.expansion import SamplerCalls, _unsink, blend_join, default_overlap
 from unimate_jax.applications.frames import ApplicationError, clip_frame, known_features, rest_clip
 from unimate_jax.applications.plan import Plan
 
@@ -147,10 +147,9 @@ def run_windows(animator, plan: Plan, *, steps=None, cfg=None) -> list[Animation
 
     reqs, t, n = plan.requests, plan.window, len(plan.starts)
     rig = reqs[0].rig
-    timings: dict[str, float] = {}
+    calls = SamplerCalls(animator)
     clips = animator.generate(reqs, steps=steps, cfg=cfg, label=f"window 1/{n}")
-    _add(timings, animator.timings)
-    locks = [[r] for r in animator.last_foot_lock]
+    calls.add()
     for i in range(1, n):
         s, end = plan.starts[i], plan.starts[i - 1] + t
         k = end - s
@@ -165,7 +164,7 @@ def run_windows(animator, plan: Plan, *, steps=None, cfg=None) -> list[Animation
             window.append(Request(rig, r.prompt, r.seed + i, r.sample, t, known, mask, transform,
                                   r.ground))
         new = animator.generate(window, steps=steps, cfg=cfg, label=f"window {i + 1}/{n}")
-        _add(timings, animator.timings)
+        calls.add()
         m = min(plan.blend, t - k)
         for c, (clip, seg, req) in enumerate(zip(clips, new, window)):
             seg = blend_join(seg, k, m, (clip.rotations[s - 1], clip.root_positions[s - 1]), hold=mask)
@@ -173,11 +172,5 @@ def run_windows(animator, plan: Plan, *, steps=None, cfg=None) -> list[Animation
             clips[c] = clip.replace(rotations=np.concatenate([clip.rotations[:end], seg.rotations[k:]]),
                                     root_positions=np.concatenate([clip.root_positions[:end],
                                                                    seg.root_positions[k:]]))
-        for lk, r in zip(locks, animator.last_foot_lock):
-            lk.append(r)
-    animator.timings = timings
-    if locks:
-        from unimate_jax.post import FootLockReport
-
-        animator.last_foot_lock = [FootLockReport.combine(lk) for lk in locks]
+    calls.finish()
     return clips

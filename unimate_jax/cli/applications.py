@@ -104,7 +104,7 @@ def _write(paths, clips, asset, source_file, previews, titles, timings, t0, repl
 
 
 def add_long_args(p: argparse.ArgumentParser) -> None:
-    """--single-window, --overlap/--blend of long clips (window seams) and --quiet."""
+    """--single-window (long clips as one window) and --quiet."""
     p.add_argument("--single-window", action="store_true",
                    help="generate a clip longer than the model's window (60 frames for the "
                         "bundled model) as one long window, at most 4x the model's, instead of "
@@ -113,13 +113,14 @@ def add_long_args(p: argparse.ArgumentParser) -> None:
                    help="no progress lines on stderr (one per sampler call / window)")
 
 
-def add_seam_args(p: argparse.ArgumentParser) -> None:
+def add_seam_args(p: argparse.ArgumentParser, unit: str = "window") -> None:
+    """--overlap / --blend: the seams of chained windows or segments (`unit` in the help)."""
     p.add_argument("--overlap", type=positive(int),
-                   help="long clips: at least this many frames of the previous window held at "
-                        "each seam (default: a sixth of the model's window)")
+                   help=f"at least this many frames of the previous {unit} held at each seam "
+                        f"(default: a sixth of the {unit})")
     p.add_argument("--blend", type=int,
-                   help="long clips: generated frames after each seam eased onto the held motion "
-                        "(default: a sixth of the model's window; 0 keeps the model's frames)")
+                   help=f"generated frames after each seam eased onto the held motion "
+                        f"(default: a sixth of the {unit}; 0 keeps the model's frames)")
 
 
 def set_progress(animator, args, t0: float) -> None:
@@ -169,12 +170,7 @@ def add_animate_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--chain", action="store_true",
                    help="chain the --prompt segments into one clip, each starting from the "
                         "previous one's last frames")
-    g.add_argument("--overlap", type=positive(int),
-                   help="frames held from the previous segment / window (default: a sixth of "
-                        "the segment or window)")
-    g.add_argument("--blend", type=int,
-                   help="generated frames after each join eased onto the held motion "
-                        "(default: a sixth of the segment or window; 0 keeps the model's frames)")
+    add_seam_args(g, "segment or window")
     add_long_args(g)
 
 
