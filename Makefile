@@ -32,12 +32,12 @@ demo: setup
 		--prompt "a fox walks forward" --out out/demo.glb --preview out/demo.gif
 
 # Test files run in parallel (pytest-xdist, whole files per worker so module fixtures are built
-# once) in the order of tests/conftest.py (the minutes-long files first): one worker per core,
-# at most 4 (each worker holds its own JAX and compiles, ~2-3 GB).
+# once; xdist starts the files with the most tests first): one worker per core, at most 4 (each
+# worker holds its own JAX and compiles, ~2-3 GB).
 TEST_WORKERS ?= $(shell n=$$(nproc 2>/dev/null || echo 2); [ $$n -gt 4 ] && n=4; echo $$n)
 
 test: setup-test
-	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadfile --no-loadscope-reorder
+	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadfile
 
 # The checks marked slow (kept out of `make test`). pytest exits 5 when it collects nothing;
 # that is "no slow checks here", not a failure, so only other non-zero codes fail the target.

@@ -25,22 +25,6 @@ def pytest_sessionfinish(session, exitstatus):
     shutil.rmtree(_CACHE, ignore_errors=True)
 
 
-# The files that take minutes (training runs in subprocesses, train-step compiles, the bundled
-# model's sampling) are collected first: `make test`'s parallel workers (whole files each) then
-# start them early and the small files fill in around them, instead of one of them running last.
-# (`make test` passes xdist's --no-loadscope-reorder, which keeps this order: xdist's own puts the
-# files with the most tests first. Workers take the first two in turn, then the next two, so the
-# longest, test_resume, is paired with a shorter one.)
-_HEAVY_FIRST = ("test_resume.py", "test_sharding.py", "test_default_model.py",
-                "test_official_train.py", "test_sampling.py", "test_applications.py",
-                "test_animate_cli.py", "test_official_animate.py", "test_model.py")
-
-
-def pytest_collection_modifyitems(session, config, items):
-    rank = {name: i for i, name in enumerate(_HEAVY_FIRST)}
-    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: files keep their order
-
-
 ROOT = Path(__file__).resolve().parents[1]
 CHICKEN_DIR = ROOT.parent / "shared/data/truebones_chicken"
 # Bundled with the package (no ../shared needed): a real BVH rig and a skinned GLB rig.
