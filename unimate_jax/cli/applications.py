@@ -39,10 +39,6 @@ def _generation_args(p: argparse.ArgumentParser, frames_help: str | None = None)
     common_args(p)
 
 
-def _check_preview(path, n: int, suffixes=(".gif", ".mp4")) -> list[pathlib.Path]:
-    return check_preview(path, n, suffixes)  # suffix, folder, ffmpeg for .mp4
-
-
 def _prompts(prompts) -> list[str]:
     prompts = list(prompts or [])
     if not prompts:
@@ -282,7 +278,7 @@ def inbetween_main(argv=None) -> int:
     prompts = _prompts(args.prompt)
     out = check_output(pathlib.Path(args.out))
     n = len(prompts) * args.samples
-    paths, previews = output_paths(out, n), _check_preview(args.preview, n)
+    paths, previews = output_paths(out, n), check_preview(args.preview, n)
     at = apps.parse_frames(args.at)
     if len(at) < 2:
         raise CommandError(f"--at {args.at}: in-betweening needs a start and an end frame")
@@ -353,7 +349,7 @@ def edit_main(argv=None) -> int:
     prompts = _prompts(args.prompt)
     out = check_output(pathlib.Path(args.out))
     n = len(prompts) * args.samples
-    paths, previews = output_paths(out, n), _check_preview(args.preview, n)
+    paths, previews = output_paths(out, n), check_preview(args.preview, n)
     if is_converted(args.checkpoint):
         return _held_converted(args, prompts, paths, previews, "edit")
     timings = {}

@@ -69,31 +69,23 @@ def check_folder(out: pathlib.Path, flag: str = "--out") -> pathlib.Path:
     return out
 
 
-PREVIEW_SUFFIXES = (".gif", ".mp4")
-
-
-def check_preview(path, n: int = 1, suffixes=PREVIEW_SUFFIXES, flag: str = "--preview"
-                  ) -> list[pathlib.Path]:
+def check_preview(path, n: int = 1, flag: str = "--preview") -> list[pathlib.Path]:
     """The preview files of `n` clips (`output_paths`; [] without `path`), checked before any
-    work: a file name (not a folder) with one of `suffixes` in a writable folder, and ffmpeg on
-    PATH for .mp4. Every command that takes --preview calls this."""
+    work: a file name (not a folder) in a writable folder, with the suffix and, for .mp4, the
+    ffmpeg that `render_preview` needs (`preview.check_output`). Every command that takes
+    --preview, and `unimate preview --out`, calls this."""
     if not path:
         return []
     preview = pathlib.Path(path)
-    kinds = " or ".join(suffixes)
     if preview.is_dir():
         raise CommandError(f"{flag} {preview} is a folder; give a file name, e.g. "
-                           f"{preview / ('preview' + suffixes[0])}")
-    if preview.suffix.lower() not in suffixes:
-        raise CommandError(f"{flag} {preview}: expected a {kinds} file")
-    if preview.suffix.lower() in PREVIEW_SUFFIXES:
-        # ffmpeg for .mp4, found as `render_preview` finds it (`preview.check_output`)
-        from unimate_jax.preview import PreviewError, check_output
+                           f"{preview / 'preview.gif'}")
+    from unimate_jax.preview import PreviewError, check_output
 
-        try:
-            check_output(preview)
-        except PreviewError as e:
-            raise CommandError(f"{flag} {e}") from None
+    try:
+        check_output(preview)
+    except PreviewError as e:
+        raise CommandError(f"{flag} {e}") from None
     check_writable(preview, flag)
     return output_paths(preview, n)
 

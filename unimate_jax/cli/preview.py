@@ -12,7 +12,7 @@ import time
 from unimate_jax import io
 from unimate_jax.applications.frames import ApplicationError, load_motion, match_rig
 from unimate_jax.cli import common
-from unimate_jax.preview import PreviewError, check_output, render_preview
+from unimate_jax.preview import render_preview
 
 
 def _check_file(path: str, flag: str) -> pathlib.Path:
@@ -50,12 +50,7 @@ def main(argv=None) -> int:
 
     src = _check_file(args.clip, "CLIP")
     rig_path = _check_file(args.asset, "--asset") if args.asset else None
-    out = pathlib.Path(args.out)
-    try:
-        check_output(out)
-    except PreviewError as e:
-        raise common.CommandError(f"--out {e}") from None
-    common.check_writable(out)
+    out = common.check_preview(args.out, flag="--out")[0]
 
     t0 = time.perf_counter()
     loaded = io.load(src)
