@@ -331,3 +331,69 @@ def test_bundled_model_matches_the_documented_held_out_row(tmp_path):
               "jitter": (got["jitter"], 0.05 * float(doc["jitter"])), "penetr": (got["penetration"], 0.001)}
     off = {k: (v, doc[k]) for k, (v, tol) in checks.items() if not abs(v - float(doc[k])) <= tol}
     assert not off, f"measured vs documented: {off}"
+
+
+# ------------------------------------------------------------------- converted released models
+# The tiny split with a desk lamp (no facing pair: the official sentinel) beside the biped, and
+# motions both have (two prompts per rig, so FID has two clips at --samples 1).
+CONVERTED_SPLIT = "zoo_heldout:tiny,families=,seen=biped+desk_lamp,motions=walk+jump+rotate_base"
+
+
+@pytest.fixture(scope="module")
+def converted_models(tmp_path_factory):
+    """Converted random-weight fixtures: mixamo_f60 (10 joint slots) and uniml3d_f60_preview
+    re-saved with 24 slots (slot count is config, not weights), plus a tiny T5 folder."""
+    import copy
+
+    from test_official_animate import DATA as OFFICIAL, make_t5_folder
+    from unimate_jax.official import model_file
+    from unimate_jax.official.convert import convert
+
+    root = tmp_path_factory.mktemp("evaluate_converted")
+    base = convert(OFFICIAL / "uniml3d_f60_preview", root / "preview.npz")
+    meta, tensors, stats = model_file.read(base)
+    config = copy.deepcopy(meta["official_config"])
+    config["dataset"]["max_joints"] = 24
+    wide = model_file.save(root / "preview24.npz", tensors, stats, config, family=meta["family"],
+                           weights=meta["weights"], step=meta["step"], source="preview, 24 slots")
+    return {"wide": wide, "small": convert(OFFICIAL / "mixamo_f60", root / "mixamo.npz"),
+            "t5": make_t5_folder(root / "t5")}
+
+
+def test_evaluate_a_converted_model(converted_models, tmp_path, capsys):
+    from unimate_jax import io
+
+    m = converted_models
+    out = tmp_path / "ev"
+    base = ["--config", CONVERTED_SPLIT, "--text-encoder", m["t5"], "--samples", 1, "--steps", 2]
+    # Refused before anything is written: a facing pair (one rig's joints) for a whole split,
+    # and a split rig over the model's joint capacity (named, before any clip is sampled).
+    rc, _, err = _run(capsys, *base, "--checkpoint", m["wide"], "--out", out, "--face", "Hips,Spine")
+    assert rc == 2 and err.count("\n") == 1 and "--face none" in err and not out.exists()
+    rc, _, err = _run(capsys, *base, "--checkpoint", m["small"], "--out", out)
+    assert rc == 2 and err.count("\n") == 1, err
+    assert "biped_blender_0" in err and "22 joints" in err and "at most 10" in err
+    assert not list((out / "clips").glob("*"))          # no clip sampled
+
+    rc, stdout, err = _run(capsys, *base, "--checkpoint", m["wide"], "--out", out)
+    assert rc == 0, err
+    assert "facing: no facing pair in the joint names of desk_lamp_blender_0:" in stdout
+    report = json.loads((out / "report.json").read_text())
+    assert report["converted"] == {"normalization": None, "solver": "euler", "face": None,
+                                   "text_encoder": str(Path(m["t5"]).resolve())}
+    assert set(report["groups"]) == {"biped", "desk_lamp"} and report["clips"] == 4
+    for row in [report["overall"], *report["groups"].values()]:
+        for key in ("fid", "text_top1", "travel", "articulation", "jitter"):
+            assert row[key] is not None and math.isfinite(row[key]), key
+        assert row["finite"] == 1.0 and row["diversity"] is None      # one sample per prompt
+    rigs = {r.name: io.load(r.asset).skeleton for r in splits.build_split(
+        splits.load_split_config(CONVERTED_SPLIT), tmp_path / "again").rigs}
+    clips = sorted((out / "clips").glob("*.bvh"))
+    assert len(clips) == 4
+    for path in clips:
+        anim = io.load(path).animations[0]
+        rig = rigs[next(n for n in rigs if n in path.name)]
+        assert anim.num_frames == 60 and tuple(anim.skeleton.names) == tuple(rig.names)
+    # The folder holds clips of this setup: another solver is another evaluation.
+    rc, _, err = _run(capsys, *base, "--checkpoint", m["wide"], "--out", out, "--solver", "dopri5")
+    assert rc == 2 and "another evaluation" in err and "converted" in err

@@ -1,9 +1,10 @@
 """A user's rig -> the released models' conditioning, against the official data pipeline.
 
-Fixtures (tests/data/official_rigs/<rig>.npz, from make_fixtures.py --official-src): four rigs of
+Fixtures (tests/data/official_rigs/<rig>.npz, from make_fixtures.py --official-src): five rigs of
 different topologies (a mixamo-named human at 60 fps, the Truebones chicken, a snake facing by
-its head/tail axis, a 38-joint spider) run through the official code with a seeded-hash text
-embedding (`pooled` / `token_vectors`, the same functions here).
+its head/tail axis, a 38-joint spider, a 7-joint robot arm whose names give no facing pair, run
+with the official sentinel: no facing alignment) run through the official code with a
+seeded-hash text embedding (`pooled` / `token_vectors`, the same functions here).
 """
 from __future__ import annotations
 
@@ -18,11 +19,13 @@ from unimate_jax.animation import Animation
 from unimate_jax.errors import UnimateError
 from unimate_jax.official import OfficialRigError, condition
 from unimate_jax.official.family import OfficialModel, model_config
+from unimate_jax.official.rig import NO_PAIR, face_or_sentinel
 from unimate_jax.official.stats import load_stats
 from unimate_jax.skeleton import Skeleton
 
 DATA = pathlib.Path(__file__).parent / "data"
-RIGS = ("human", "chicken", "snake", "spider")
+RIGS = ("human", "chicken", "snake", "spider", "robot_arm")
+FACE = {"robot_arm": "none"}        # the official sentinel: the fixture ran with [-1, -1]
 INT_KEYS = ("n_joints", "motion_length", "joint_depths", "joint_relations", "graph_dist")
 
 _spec = importlib.util.spec_from_file_location("official_rig_fixtures",
@@ -64,7 +67,8 @@ def clip(z) -> Animation:
 
 def run(name, **kw):
     z = load_fixture(name)
-    args = dict(family=str(z["family"]), prompt=str(z["prompt"]), embed_tokens=embed_tokens)
+    args = dict(family=str(z["family"]), prompt=str(z["prompt"]), embed_tokens=embed_tokens,
+                face=FACE.get(name))
     args.update(kw)
     cond, rig = condition(clip(z), make_model(), embed, **args)
     return z, cond, rig
@@ -86,7 +90,11 @@ def test_conditioning_matches_official(name):
     z, cond, rig = run(name)
     assert list(rig.names) == [str(n) for n in z["names"]]
     assert list(rig.clean_names) == [str(n) for n in z["clean_names"]]
-    assert (str(rig.names[rig.face[0]]), str(rig.names[rig.face[1]])) == tuple(str(n) for n in z["face"])
+    if name in FACE:
+        assert tuple(z["face"]) == ("", "") and rig.face == NO_PAIR and not rig.has_facing
+        np.testing.assert_array_equal(rig.rest_rotation, [1.0, 0, 0, 0])
+    else:
+        assert (str(rig.names[rig.face[0]]), str(rig.names[rig.face[1]])) == tuple(str(n) for n in z["face"])
     assert rig.body_axis == bool(z["body_axis"])
     assert abs(rig.scale - float(z["scale_factor"])) < 1e-12 * rig.scale
     j = rig.num_joints
@@ -180,8 +188,15 @@ def test_bad_input():
     _one_line_error(lambda: condition(small, make_model(), embed), "4 joints", "5")
     names = [f"bone{i}" for i in range(anim.num_joints)]
     anon = anim.replace(skeleton=Skeleton(anim.skeleton.parents, anim.skeleton.offsets, names))
-    _one_line_error(lambda: condition(anon, make_model(), embed), "facing", "face=")
+    _one_line_error(lambda: condition(anon, make_model(), embed), "facing", "face=", "'none'")
     condition(anon, make_model(), embed, face=("bone3", "bone5"))      # a named pair is enough
+    # The official sentinel: no facing alignment, the rest pose keeps its heading.
+    _, none = condition(anon, make_model(), embed, face="none")
+    assert none.face == NO_PAIR and np.allclose(none.rest_rotation, [1, 0, 0, 0])
+    _one_line_error(lambda: condition(anon, make_model(), embed, face="sideways"), "'sideways'", "'none'")
+    # A split's rigs: the sentinel where the rule finds no pair, the rule's own pair elsewhere.
+    assert face_or_sentinel(anon.skeleton) == "none" and face_or_sentinel(anim.skeleton) is None
+    assert face_or_sentinel(anon.skeleton, ("bone3", "bone5")) == ("bone3", "bone5")
     _one_line_error(lambda: condition(anon, make_model(), embed, face=("bone3", "nope")), "'nope'")
     _one_line_error(lambda: condition(anim, make_model(), embed, family="zoo"), "'zoo'", "objaverse")
     _one_line_error(lambda: condition(anim, make_model(), lambda t: np.zeros((len(t), 5))), "768")

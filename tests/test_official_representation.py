@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from test_official_condition import RIGS, clip, embed, load_fixture, make_model
+from test_official_condition import FACE, RIGS, clip, embed, load_fixture, make_model
 from unimate_jax import rotations as rot
 from unimate_jax.kinematics import world_positions
 from unimate_jax.official import OfficialRigError, condition, decode, encode, to_animation
@@ -17,7 +17,7 @@ from unimate_jax.official.rig import frame_step
 def rig_of(name):
     z = load_fixture(name)
     anim = clip(z)
-    _, rig = condition(anim, make_model(), embed, family=str(z["family"]))
+    _, rig = condition(anim, make_model(), embed, family=str(z["family"]), face=FACE.get(name))
     return z, anim, rig
 
 
@@ -29,6 +29,9 @@ def test_encode_matches_official(name, start):
     assert norm.shape == raw.shape == (1, rig.num_joints, 12, 60)
     np.testing.assert_allclose(norm[0], z[f"s{start}.normalised"], rtol=0, atol=1e-5)
     np.testing.assert_allclose(raw[0], z[f"s{start}.raw"], rtol=0, atol=1e-5)
+    if name in FACE:        # no facing alignment: the facing slot is the identity on every frame
+        np.testing.assert_allclose(raw[0, 0, 3:9], np.array([[1.0, 0, 0, 0, 1, 0]]).T
+                                   * np.ones((1, 60)), atol=1e-12)
 
 
 @pytest.mark.parametrize("name", RIGS)

@@ -251,9 +251,12 @@ def is_converted(checkpoint) -> bool:
 
 
 def face_pair(args):
-    """--face RIGHT,LEFT -> (right, left) or None."""
+    """--face RIGHT,LEFT -> (right, left); --face none -> "none" (`official.rig.NO_FACING`: no
+    facing alignment, identity facing, the official pipeline's sentinel); no --face -> None."""
     if not getattr(args, "face", None):
         return None
+    if args.face.strip().lower() == "none":
+        return "none"
     parts = [t.strip() for t in args.face.split(",")]
     if len(parts) != 2 or not all(parts):
         raise CommandError(f"--face {args.face!r}: expected RIGHT,LEFT (two joint names)")

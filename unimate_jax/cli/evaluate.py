@@ -5,6 +5,13 @@ Arguments and paths are checked before anything is generated, so bad input (a mi
 checkpoint, an unknown split, a Truebones split without its data) fails with one `error:` line
 and exit code 2. JAX is imported only by the sampling step, and not at all when every clip of
 the output folder exists already.
+
+A converted released model (`--checkpoint` of `unimate convert`) runs as in `unimate sample`
+(`official.animator.OfficialAnimator`, the options --text-encoder, --normalization, --solver),
+every rig of the split checked against the model before the text encoder loads and any clip is
+sampled. A split has many rigs: each gets its own facing pair, and a rig whose joint names give
+none (the zoo's robot arm and desk lamp) the official sentinel, no facing alignment; `--face
+none` gives every rig the sentinel, a RIGHT,LEFT pair is refused.
 """
 from __future__ import annotations
 
@@ -12,6 +19,7 @@ import argparse
 import json
 import pathlib
 
+from unimate_jax.cli import common
 from unimate_jax.cli.common import CommandError, enable_compilation_cache, is_converted, positive
 from unimate_jax.eval import protocol
 from unimate_jax.fileio import atomic_write_text
@@ -30,6 +38,44 @@ def _writable_file(path: pathlib.Path, flag: str) -> pathlib.Path:
     return path
 
 
+def converted_setup(args) -> tuple[dict, object]:
+    """(settings for the manifest and report, loader(split) -> animator) of a converted model,
+    its options checked (text encoder, --face) before anything is written."""
+    face = common.face_pair(args)
+    if isinstance(face, tuple):
+        raise EvaluateError(f"--face {args.face}: a split has many rigs, so one pair of joint "
+                            "names does not apply; evaluate takes --face none (no facing "
+                            "alignment on every rig) or no --face (each rig's own pair, no "
+                            "facing alignment where its names give none)")
+    common.check_official_args(args)
+    from unimate_jax.official.text import resolve
+
+    settings = {"normalization": args.normalization, "solver": args.solver, "face": face,
+                "text_encoder": str(resolve(args.text_encoder).resolve())}
+
+    def load(split):
+        # The rigs whose names give no pair are checked with the sentinel once the model is
+        # loaded (`load_official` checks the others with `face` before the text encoder loads).
+        from unimate_jax.eval.generate import SplitFacing, split_rigs
+        from unimate_jax.official.animator import check_rig
+        from unimate_jax.official.rig import OfficialRigError
+
+        rigs = split_rigs(split, face)
+        own = [(skel, fps, rig.name) for rig, skel, fps, f in rigs if f == face]
+        sentinel = [(skel, fps, rig.name) for rig, skel, fps, f in rigs if f != face]
+        animator = common.load_official(args, own)[0]
+        for skel, fps, name in sentinel:
+            try:
+                check_rig(animator.model, skel, fps, args.normalization, "none")
+            except OfficialRigError as e:
+                raise EvaluateError(f"{name}: {e}") from None
+        if sentinel:
+            print(f"facing: no facing pair in the joint names of {', '.join(n for _, _, n in sentinel)}: "
+                  "generated without facing alignment (the official sentinel)")
+        return SplitFacing(animator)
+    return settings, load
+
+
 def main(argv=None) -> int:
     """`unimate evaluate --config SPLIT --checkpoint C [options]`."""
     p = argparse.ArgumentParser(prog="unimate evaluate", description=(
@@ -40,8 +86,9 @@ def main(argv=None) -> int:
     p.add_argument("--config", required=True,
                    help="the split: zoo_heldout | truebones (configs/eval/) or a config file, [:variant]")
     p.add_argument("--checkpoint", required=True,
-                   help="a model file (.npz of `unimate export`), a training workdir, or 'default' "
-                        "for the bundled model")
+                   help="a model file (.npz of `unimate export`), a training workdir, a converted "
+                        "released model (.npz of `unimate convert`, docs/released.md), or "
+                        "'default' for the bundled model")
     p.add_argument("--out", help="evaluation folder: rigs, pairs.jsonl, clips/ (default: evaluation/<split>)")
     p.add_argument("--samples", type=positive(int), help="clips per prompt (default: the split's, 5)")
     p.add_argument("--steps", type=positive(int), help="Euler steps (default: the model's)")
@@ -52,16 +99,19 @@ def main(argv=None) -> int:
     p.add_argument("--text-model", help="the text-consistency judge (.npz; default: the bundled one)")
     p.add_argument("--json", help="report JSON (default: OUT/report.json)")
     p.add_argument("--markdown", help="report Markdown (default: OUT/report.md)")
+    common.official_args(p)
+    # (argparse has no public setter for a help text: evaluate's --face takes only `none`)
+    p._option_string_actions["--face"].help = (
+        "none: no facing alignment on every rig (the official sentinel); default: each rig's "
+        "own facing pair, and the sentinel for a rig whose joint names give none")
     args = p.parse_args(argv)
 
     checkpoint = None if args.checkpoint == "default" else pathlib.Path(args.checkpoint)
     if checkpoint is not None and not checkpoint.exists():
         raise EvaluateError(f"checkpoint not found: {checkpoint}")
+    settings = loader = None
     if checkpoint is not None and is_converted(checkpoint):
-        # The split's generation goes through our Animator (eval.protocol); converted models
-        # run `unimate sample` on the split's pairs instead (see docs/released.md).
-        raise EvaluateError(f"{checkpoint}: evaluating a converted released model is not "
-                            "supported yet (run `unimate sample --checkpoint` on the split's pairs)")
+        settings, loader = converted_setup(args)
     if args.text_model and not pathlib.Path(args.text_model).is_file():
         raise EvaluateError(f"--text-model not found: {args.text_model}")
     if args.data_dir and not pathlib.Path(args.data_dir).is_dir():
@@ -78,7 +128,8 @@ def main(argv=None) -> int:
     enable_compilation_cache(min_compile_time_s=0.2)  # as `unimate sample`: the sampler compiles in ~1 s
     report = protocol.evaluate(args.config, checkpoint=checkpoint, out=out, samples=args.samples,
                                steps=args.steps, cfg=args.cfg, batch_size=args.batch_size,
-                               data_dir=args.data_dir, text_model=args.text_model)
+                               data_dir=args.data_dir, text_model=args.text_model,
+                               settings=settings, loader=loader)
     print(protocol.format_table(report))
     for path, text in ((json_path, json.dumps(report, indent=1, allow_nan=False) + "\n"),
                        (md_path, protocol.format_markdown(report))):

@@ -3,8 +3,15 @@
 Sample k uses seed `split seed + k` (the Truebones split: 10, 11, ...). The pairs go to
 `OUT/pairs.jsonl` and through the library side of `unimate sample`
 (`inference.batch.sample_pairs`) into `OUT/clips/`, which skips the clips already made (the
-clip and its sidecar key are there), so an interrupted evaluation resumes. `OUT/manifest.json` records what the clips were made with, and
-a different setup in the same folder is refused.
+clip and its sidecar key are there), so an interrupted evaluation resumes. `OUT/manifest.json`
+records what the clips were made with (checkpoint, steps, cfg and, for a converted released
+model, its `settings`: normalization, solver, text encoder, face), and a folder holding clips of
+a different setup is refused.
+
+A converted released model runs through `official.animator.OfficialAnimator` (a `loader` of the
+CLI builds it) wrapped in `SplitFacing`: a split has many rigs, so each rig gets its own facing
+pair, and a rig whose joint names give none (the zoo's robot arm and desk lamp) the official
+sentinel: no facing alignment (`official.rig.face_or_sentinel`).
 """
 from __future__ import annotations
 
@@ -12,7 +19,7 @@ import hashlib
 import json
 import time
 from pathlib import Path
-from typing import Sequence
+from typing import Callable, Sequence
 
 from unimate_jax.eval.splits import EvalPair, ProtocolError, Split
 from unimate_jax.fileio import atomic_write_json, atomic_write_text
@@ -42,18 +49,29 @@ def checkpoint_identity(checkpoint) -> dict:
     return ident
 
 
-def _manifest(split: Split, pairs: Sequence[EvalPair], checkpoint, steps, cfg) -> dict:
+def _manifest(split: Split, pairs: Sequence[EvalPair], checkpoint, steps, cfg,
+              settings: dict | None = None) -> dict:
     rows = [p.row for p in pairs]
     digest = hashlib.sha256(json.dumps(rows, sort_keys=True).encode()).hexdigest()[:16]
-    return {"split": split.name, "kind": split.kind, "seed": split.seed, "pairs": len(rows),
-            "pairs_sha256": digest, "checkpoint": checkpoint_identity(checkpoint),
-            "steps": steps, "cfg": cfg}
+    out = {"split": split.name, "kind": split.kind, "seed": split.seed, "pairs": len(rows),
+           "pairs_sha256": digest, "checkpoint": checkpoint_identity(checkpoint),
+           "steps": steps, "cfg": cfg}
+    if settings is not None:   # only then: the manifests of our own models stay as they were
+        out["converted"] = {k: (list(v) if isinstance(v, tuple) else v)
+                            for k, v in sorted(settings.items())}
+    return out
 
 
 def check_manifest(out: Path, manifest: dict) -> None:
-    """Refuses an output folder whose clips were made with another setup; writes the manifest."""
+    """Refuses an output folder whose clips were made with another setup; writes the manifest.
+
+    A folder without clips (an earlier run stopped before sampling, e.g. on a rig the model
+    cannot take) takes the new manifest."""
     path = Path(out) / "manifest.json"
-    if path.is_file():
+    clips = Path(out) / "clips"
+    has_clips = clips.is_dir() and any(p.is_file() and p.suffix.lower() != ".json"
+                                       for p in clips.iterdir())
+    if path.is_file() and has_clips:
         try:
             old = json.loads(path.read_text())
         except (OSError, ValueError):
@@ -67,20 +85,27 @@ def check_manifest(out: Path, manifest: dict) -> None:
 
 
 def generate(split: Split, pairs: Sequence[EvalPair], out, *, checkpoint=None, steps=None, cfg=None,
-             batch_size: int = 16) -> list[Path]:
+             batch_size: int = 16, settings: dict | None = None,
+             loader: Callable | None = None) -> list[Path]:
     """Writes OUT/pairs.jsonl and samples it into OUT/clips with `inference.batch.sample_pairs`
     (clips already made are kept, and no model is loaded when every clip is); returns the clip
     path of every pair. OUT/sampling.json adds up the clips sampled and the seconds it took
-    (model load and compiles included) over every run that wrote to OUT (`sampling_cost`)."""
+    (model load and compiles included) over every run that wrote to OUT (`sampling_cost`).
+
+    settings: what else decides the clips (a converted model's normalization, solver, text
+      encoder, face), recorded in the manifest;
+    loader: loader(split) -> the animator, called only when some clip is missing (default: our
+      `Animator` of `checkpoint`)."""
     out = Path(out)
-    check_manifest(out, _manifest(split, pairs, checkpoint, steps, cfg))
+    check_manifest(out, _manifest(split, pairs, checkpoint, steps, cfg, settings))
     pairs_file = out / "pairs.jsonl"
     atomic_write_text(pairs_file, "".join(json.dumps(p.row) + "\n" for p in pairs))
     clips = out / "clips"
     paths = [clip_path(clips, k, p.row["asset"]) for k, p in enumerate(pairs)]
     t0 = time.perf_counter()
     # Read back from the file, as `unimate sample --pairs` reads it: the same checks and order.
-    report = batch.sample_pairs(lambda: load_animator(checkpoint), batch.read_pairs(pairs_file), clips,
+    load = (lambda: loader(split)) if loader is not None else (lambda: load_animator(checkpoint))
+    report = batch.sample_pairs(load, batch.read_pairs(pairs_file), clips,
                        batch_size=int(batch_size), steps=None if steps is None else int(steps),
                        cfg=None if cfg is None else float(cfg))
     seconds = time.perf_counter() - t0
@@ -102,6 +127,39 @@ def load_animator(checkpoint=None):
     from unimate_jax.train.export import resolve
 
     return Animator(resolve(checkpoint))
+
+
+def split_rigs(split: Split, face=None) -> list[tuple]:
+    """(rig, skeleton, fps, face) of every rig of the split, face from
+    `official.rig.face_or_sentinel`: `face` when given ("none": no facing alignment for all),
+    else None (the rig's own facing pair) or "none" where its joint names give no pair."""
+    from unimate_jax import io
+    from unimate_jax.official.rig import face_or_sentinel
+
+    out = []
+    for rig in split.rigs:
+        loaded = io.load(rig.asset)
+        fps = loaded.animations[0].fps if loaded.animations else 30.0
+        out.append((rig, loaded.skeleton, fps, face_or_sentinel(loaded.skeleton, face)))
+    return out
+
+
+class SplitFacing:
+    """An `OfficialAnimator` for a whole split: `prepare` gives each rig the facing of
+    `official.rig.face_or_sentinel` (the animator's own `face` when set, else the rig's pair, or
+    no facing alignment where its names give none); everything else is the animator's."""
+
+    def __init__(self, animator):
+        self.animator = animator
+
+    def prepare(self, asset, face=None):
+        from unimate_jax.official.rig import face_or_sentinel
+
+        face = face if face is not None else self.animator.face
+        return self.animator.prepare(asset, face=face_or_sentinel(asset.skeleton, face))
+
+    def __getattr__(self, name):
+        return getattr(self.animator, name)
 
 
 def sampling_cost(out) -> dict | None:

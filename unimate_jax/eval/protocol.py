@@ -25,7 +25,8 @@ __all__ = ["evaluate", "default_out", "check_split", "format_table", "format_mar
 
 
 def evaluate(spec: str, *, checkpoint=None, out, samples: int | None = None, steps=None, cfg=None,
-             batch_size: int = 16, data_dir=None, text_model=None) -> dict:
+             batch_size: int = 16, data_dir=None, text_model=None, settings: dict | None = None,
+             loader=None) -> dict:
     """Loads the split, generates its clips (resuming), scores them; returns the report.
 
     Args:
@@ -36,6 +37,9 @@ def evaluate(spec: str, *, checkpoint=None, out, samples: int | None = None, ste
       steps, cfg: sampler steps and CFG scale (None: the model's).
       data_dir: the Truebones folder (truebones split).
       text_model: the judge's .npz (None: the bundled one).
+      settings, loader: a converted released model's settings (normalization, solver, text
+        encoder, face; in the manifest and the report) and loader(split) -> its animator
+        (`eval.generate.generate`).
     """
     t0 = time.perf_counter()
     config = load_split_config(spec, data_dir)
@@ -46,7 +50,8 @@ def evaluate(spec: str, *, checkpoint=None, out, samples: int | None = None, ste
     split = build_split(config, out)
     pairs = split_pairs(split, samples, int(config.get("frames", 0)) or None)
     t1 = time.perf_counter()
-    paths = generate(split, pairs, out, checkpoint=checkpoint, steps=steps, cfg=cfg, batch_size=batch_size)
+    paths = generate(split, pairs, out, checkpoint=checkpoint, steps=steps, cfg=cfg, batch_size=batch_size,
+                     settings=settings, loader=loader)
     t2 = time.perf_counter()
     report = score(split, pairs, paths, classifier)
     t3 = time.perf_counter()
@@ -58,6 +63,7 @@ def evaluate(spec: str, *, checkpoint=None, out, samples: int | None = None, ste
               "text_model": {"path": str(text_model or "bundled"), "zoo_test_top1": meta.get("top1"),
                              "zoo_shuffled_top1": meta.get("shuffled_top1"),
                              "held_out_family_top1": meta.get("held_out_family_top1")},
+              **({"converted": dict(settings)} if settings is not None else {}),
               "seconds": {"split": t1 - t0, "generate": t2 - t1, "metrics": t3 - t2, "total": t3 - t0}}
     cost = sampling_cost(out)  # per clip over every run (this one may have resumed them all)
     header["seconds"]["sample_per_clip"] = cost["seconds"] / cost["clips"] if cost else None

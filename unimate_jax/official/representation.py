@@ -37,6 +37,8 @@ def canonical_motion(rig: Rig, animation: Animation) -> tuple[np.ndarray, np.nda
 
     Facing and XZ centring come from the clip's own first frame, the scale from the rest pose,
     the ground from the clip's lowest joint over all frames. Non-root joints use the rest offsets.
+    A rig without a facing pair (`rig.face == NO_PAIR`) keeps its own heading: every facing
+    rotation is the identity, as in the official pipeline.
     """
     skel = animation.skeleton
     if skel.num_joints != rig.num_joints or tuple(skel.names) != tuple(rig.skeleton.names):

@@ -6,6 +6,8 @@ checkpoints were trained with, plus everything needed to map a generated clip ba
     first), ties by the length of the child's bone (shortest first), remaining ties in input order;
   - facing: across = P[right] - P[left] of the rest pose, forward = normalise(up x across) (for a
     head/tail `body_axis` pair, forward is across turned -90 degrees about +Y), rotated onto +Z;
+    `face="none"` (`NO_FACING`) is the official pipeline's choice for a rig without facing joints:
+    identity facing everywhere (rest pose and every frame), `Rig.face == NO_PAIR`;
   - the root's XZ moved to the origin, uniform scale to a leaf-to-leaf diameter of 2, the lowest
     rest joint at y = 0;
   - frame rates of 60 or more halved until below 60.
@@ -31,10 +33,16 @@ NUM_FREQS = 8             # spectral coordinates per joint
 FPS_LIMIT = 60            # sources at this rate or more are halved until below it
 
 SELF, PARENT, CHILD, SIBLING, NONE, END_EFFECTOR = range(6)
+NO_FACING = "none"        # the `face` choice of no facing alignment
+NO_PAIR = (-1, -1)        # `Rig.face` then: the official face-joint sentinel [-1, -1]
 
 
 class OfficialRigError(UnimateError, ValueError):
     """A rig the released models cannot take (size, facing, family)."""
+
+
+class NoFacingPairError(OfficialRigError):
+    """The facing rule finds no pair in the rig's joint names and none was named."""
 
 
 def canonical_order(parents: Sequence[int], offsets) -> np.ndarray:
@@ -86,8 +94,13 @@ _BODY_AXIS_TURN = np.array([np.cos(-np.pi / 4), 0.0, np.sin(-np.pi / 4), 0.0])  
 def facing_rotation(positions, right: int, left: int, body_axis: bool = False):
     """(..., 4) rotations taking each pose's forward direction onto +Z.
 
-    positions: (..., J, 3) world joint positions; right/left: the facing pair's joints.
+    positions: (..., J, 3) world joint positions; right/left: the facing pair's joints, or
+    NO_PAIR (-1, -1): identity rotations (the official sentinel: no facing alignment).
     """
+    if (right, left) == NO_PAIR:
+        out = np.zeros(positions.shape[:-2] + (4,))
+        out[..., 0] = 1.0
+        return out
     across = _normalise(positions[..., right, :] - positions[..., left, :])
     forward = _normalise(np.cross(np.array([0.0, 1.0, 0.0]), across))
     if body_axis:
@@ -189,8 +202,10 @@ class Rig:
       order: (J,) order[k] = the skeleton joint at canonical index k.
       names: J raw joint names in canonical order; clean_names: the official rule-cleaned names.
       parents: (J,) canonical parents with parents[0] == 0 (the official -1 is `official_parents`).
-      face: (right, left) canonical indices of the facing pair; body_axis: head/tail pair.
-      rest_rotation: (4,) the rest pose's facing rotation (asset frame -> canonical, before scale).
+      face: (right, left) canonical indices of the facing pair, NO_PAIR (-1, -1) for none (no
+        facing alignment); body_axis: head/tail pair.
+      rest_rotation: (4,) the rest pose's facing rotation (asset frame -> canonical, before scale;
+        identity without a facing pair).
       rest_centre: (3,) XZ subtracted after rotating; scale: asset units -> canonical; ground:
         height subtracted after scaling. Canonical = scale * (q x - centre) - ground * Y.
       tpos: (J, 3) canonical rest positions (grounded); offsets: (J, 3) their parent-relative
@@ -224,6 +239,11 @@ class Rig:
         return len(self.order)
 
     @property
+    def has_facing(self) -> bool:
+        """Whether the rig has a facing pair (False: the official sentinel, identity facing)."""
+        return tuple(self.face) != NO_PAIR
+
+    @property
     def official_parents(self) -> np.ndarray:
         p = self.parents.astype(np.int64).copy()
         p[0] = -1
@@ -248,10 +268,16 @@ def canonical_parents(skeleton: Skeleton, order: np.ndarray) -> np.ndarray:
 
 
 def facing_indices(skeleton: Skeleton, order: np.ndarray, face=None) -> tuple[int, int, bool]:
-    """(right, left, body_axis) in canonical indices: `face` (raw names) or our facing rule."""
+    """(right, left, body_axis) in canonical indices: `face` (raw names), our facing rule
+    (face None; `NoFacingPairError` when it finds no pair), or NO_PAIR for face "none"."""
     names = list(skeleton.names)
     new_of_old = np.empty(len(order), np.int64)
     new_of_old[order] = np.arange(len(order))
+    if isinstance(face, str):
+        if face.strip().lower() == NO_FACING:
+            return NO_PAIR[0], NO_PAIR[1], False
+        raise OfficialRigError(f"face must be a (right, left) pair of joint names or "
+                               f"{NO_FACING!r}, got {face!r}")
     if face is not None:
         if len(face) != 2:
             raise OfficialRigError(f"face must be a (right, left) pair of joint names, got {face!r}")
@@ -265,15 +291,31 @@ def facing_indices(skeleton: Skeleton, order: np.ndarray, face=None) -> tuple[in
     from unimate_jax.names import facing_pair, standardize
     pair = facing_pair(standardize(names), names)
     if pair.right is None or pair.left is None:
-        raise OfficialRigError("no facing pair found in the rig's joint names (no mirrored "
-                               "Right/Left part, no head and tail); name one with face=(right, left)")
+        raise NoFacingPairError("no facing pair found in the rig's joint names (no mirrored "
+                                "Right/Left part, no head and tail); name one with face=(right, "
+                                "left) (--face RIGHT,LEFT), or face='none' (--face none) for no "
+                                "facing alignment, as the official pipeline treats such rigs")
     return int(new_of_old[pair.right]), int(new_of_old[pair.left]), bool(pair.body_axis)
+
+
+def face_or_sentinel(skeleton: Skeleton, face=None):
+    """The `face` to build a rig of many with: `face` itself when given; else None (our facing
+    rule) where the rule finds a pair in the joint names and NO_FACING where it finds none."""
+    if face is not None:
+        return face
+    try:
+        facing_indices(skeleton, np.arange(skeleton.num_joints), None)
+    except NoFacingPairError:
+        return NO_FACING
+    return None
 
 
 def build_rig(skeleton: Skeleton, fps: float, stats: dict, family: str, slots: int,
               face=None, clean_names=None) -> Rig:
     """The canonical `Rig` of `skeleton` for a model with `slots` joint slots and `stats`.
 
+    face: None (our facing rule on the joint names), a (right, left) pair of raw joint names, or
+    "none" (no facing alignment: identity rest and per-frame facing, `Rig.face == NO_PAIR`);
     stats: {dataset type: {mean_root, std_root, mean_local, std_local}} (the model's);
     clean_names: J names in the skeleton's order (default: the official rule on the raw names).
     """

@@ -17,7 +17,9 @@ T-pose scale (`_load_npz_anim` / `load_and_canonicalize_motion`), its per-frame 
 sampling path (`create_sample_condition`: crop, realign, normalise, pad, parent rows, collate)
 for two window starts, and both official decoders on the normalised window. Curation filters
 (static-end trim, activity / jump filters) are not run: the clip is taken as the clip.
-The face pair is our facing rule's (the official one comes from an annotation step) and is saved.
+The face pair is our facing rule's (the official one comes from an annotation step) and is saved;
+a rig whose names give none (the robot arm) runs with the official sentinel [-1, -1] (no facing
+alignment) and saves the pair as ("", "").
 """
 from __future__ import annotations
 
@@ -40,6 +42,7 @@ RIGS = (
      "a chicken walks", None),
     ("snake", "zoo:snake", "objaverse", "", None),
     ("spider", "zoo:spider", "objaverse", "a spider crawls", None),
+    ("robot_arm", "zoo:robot_arm", "objaverse", "a robot arm picks up a box", None),
 )
 
 
@@ -78,12 +81,14 @@ def pooled(text: str) -> np.ndarray:
     return token_vectors(text).mean(0).astype(np.float32)
 
 
-def zoo_clips(tmp: pathlib.Path) -> dict:
+def zoo_clips(tmp: pathlib.Path, families=("biped", "snake", "spider")) -> dict:
+    """{family: one 100-frame zoo clip}; one zoo per call, so adding a family to another call
+    leaves these clips as they were."""
     import subprocess
     subprocess.run([sys.executable, "-m", "unimate_jax.cli", "zoo", "--out", str(tmp), "--families",
-                    "biped", "snake", "spider", "--clips-per-family", "1", "--skeletons-per-family",
+                    *families, "--clips-per-family", "1", "--skeletons-per-family",
                     "1", "--frames", "100", "--seed", "3"], check=True, capture_output=True)
-    return {p.parent.name.split("_")[0]: p for p in tmp.rglob("*.bvh")}
+    return {next(f for f in families if p.parent.name.startswith(f)): p for p in tmp.rglob("*.bvh")}
 
 
 def export(animation) -> dict:
@@ -100,7 +105,7 @@ def export(animation) -> dict:
 
 
 def run_rig(name, animation, family, prompt, stats, clean_rule):
-    from Animation import Animation, positions_global, rotations_global, offsets_from_positions
+    from Animation import Animation, positions_global, offsets_from_positions
     from Quaternions import Quaternions
     from data_process.utils.skeleton import (canonicalize_anim, get_root_facing_quat,
                                              get_skeleton_diameter, reorder_anim_bfs)
@@ -117,8 +122,11 @@ def run_rig(name, animation, family, prompt, stats, clean_rule):
     npz = export(animation)
     raw_names = npz["names"].tolist()
     pair = facing_pair(standardize(raw_names), raw_names)
-    face_names = (raw_names[pair.right], raw_names[pair.left])
-    body_axis = bool(pair.body_axis)
+    if pair.right is None or pair.left is None:     # the official sentinel: no facing alignment
+        face_names, body_axis = ("", ""), False
+    else:
+        face_names = (raw_names[pair.right], raw_names[pair.left])
+        body_axis = bool(pair.body_axis)
     clean_raw = [clean_rule(n) for n in raw_names]
 
     # --- process_tpose: T-pose from the export, BFS reorder, canonicalize ---
@@ -129,7 +137,7 @@ def run_rig(name, animation, family, prompt, stats, clean_rule):
     tpos_anim, bfs_order, parents = reorder_anim_bfs(tpos_anim)
     names = [raw_names[i] for i in bfs_order]
     diameter = float(get_skeleton_diameter(tpos_anim))
-    face_idxs = [names.index(face_names[0]), names.index(face_names[1])]
+    face_idxs = [names.index(n) if n else -1 for n in face_names]
     tpos_anim, _, _, scale_factor = canonicalize_anim(tpos_anim, face_joint_idxs=face_idxs,
                                                       body_axis=body_axis, target_scale_metric=2.0)
     parents_arr = np.asarray(parents)
@@ -264,6 +272,7 @@ def main():
                             clean=np.array([clean_rule(n) for n in raw]))
         print(f"names: {len(raw)}")
         zoo = zoo_clips(pathlib.Path(tmp, "rigs"))
+        zoo.update(zoo_clips(pathlib.Path(tmp, "chains"), ("robot_arm",)))
         for name, src, family, prompt, fps in RIGS:
             path = zoo[src[4:]] if isinstance(src, str) and src.startswith("zoo:") else src
             anim = load(path).animations[0]
