@@ -174,7 +174,7 @@ def test_face_flag_makes_a_rig_without_a_facing_pair_work(workspace, tmp_path):
     ("narrow", "is 512 wide; the converted model takes 768"),
     ("no_encoder", "--text-encoder DIR"),
     ("family", "invalid choice"),
-    ("keyframes", "not supported for converted models yet"),
+    ("window", "--single-window is not supported"),
 ])
 def test_bad_input_is_one_error_line_and_writes_nothing(workspace, tmp_path, capsys, monkeypatch,
                                                         case, match):
@@ -195,7 +195,7 @@ def test_bad_input_is_one_error_line_and_writes_nothing(workspace, tmp_path, cap
     elif case == "family":
         rc = _animate(ws, "mixamo_f60", ws["rig7"], out, "--normalization", "humanml")
     else:
-        rc = _animate(ws, "mixamo_f60", ws["rig7"], out, "--prompt", "run", "--chain")
+        rc = _animate(ws, "mixamo_f60", ws["rig7"], out, "--frames", "90", "--single-window")
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2
     assert len(err) == 1 and err[0].startswith("error:") and match in err[0], err
@@ -319,12 +319,67 @@ def test_dopri5_solver_runs_the_official_adaptive_sampler(workspace, tmp_path):
     assert np.abs(a - b).max() > 1e-4
 
 
-def test_evaluate_refuses_a_converted_model(workspace, tmp_path, capsys):
-    rc = cli.main(["evaluate", "--config", "zoo_heldout", "--checkpoint",
-                   str(workspace["models"]["mixamo_f60"]), "--out", str(tmp_path / "ev")])
-    err = capsys.readouterr().err.strip().splitlines()
-    assert rc == 2 and len(err) == 1 and "converted released model is not supported" in err[0]
-    assert not (tmp_path / "ev").exists()
+def test_unrealign_inverts_the_official_realignment():
+    from unimate_jax import rotations as rot
+    from unimate_jax.official.expansion import unrealign
+    from unimate_jax.official.representation import realign
+
+    rng = np.random.default_rng(0)
+    parents = np.array([0, 0, 0, 1, 2, 3])
+    clip = rng.normal(size=(7, 6, 12))
+    yaw = rot.yaw_quat(rng.uniform(-np.pi, np.pi, 7))
+    clip[:, 0, 3:9] = rot.quat_to_rot6d(yaw)              # the facing slot: a turn about +Y
+    clip[:, 1:, 3:9] = rot.matrix_to_rot6d(rot.rot6d_to_matrix(clip[:, 1:, 3:9]))
+    back = unrealign(realign(clip, parents), parents, rot.rot6d_to_matrix(clip[0, 0, 3:9]))
+    assert np.abs(back - clip).max() < 1e-12
+
+
+def test_chain_and_long_clips_continue_the_clip_so_far(workspace, tmp_path, capsys):
+    """Expansion and --frames > 60 with a converted model: window 1 is the single-window clip,
+    every later window holds (the official replacement Euler) the clip's frames it overlaps."""
+    from unimate_jax import official
+    from unimate_jax import rotations as rot
+    from unimate_jax.official.animator import OfficialAnimator
+    from unimate_jax.official.expansion import long_features
+    from unimate_jax.official.text import FlanT5
+
+    model = official.load(workspace["models"]["mixamo_f60"])
+    animator = OfficialAnimator(model, FlanT5.load(str(workspace["t5"]), width=WIDTH))
+    prepared = animator.prepare(workspace["rig7"])
+    (c,), (w0, w1) = long_features(animator, prepared, [(["walk", "run"], 0)], [0, 50], steps=8)
+    assert c.shape == (110, 7, 12)
+    np.testing.assert_array_equal(c[:60], w0[0])
+    np.testing.assert_array_equal(c[60:], w1[0][10:])
+    # The held frames come back in the clip's frame: positions and velocities as they were,
+    # rotations as the same matrices (the random model's 6D rows are not orthonormal, the
+    # realignment makes them so).
+    held, before = w1[0][:10], c[50:60]
+    tol = 2e-5 * np.abs(before).max()
+    np.testing.assert_allclose(held[..., :3], before[..., :3], atol=tol)
+    np.testing.assert_allclose(held[..., 9:], before[..., 9:], atol=tol)
+    np.testing.assert_allclose(rot.rot6d_to_matrix(held[..., 3:9]),
+                               rot.rot6d_to_matrix(before[..., 3:9]), atol=1e-4)
+
+    rig, model_path = str(workspace["rig7"]), str(workspace["models"]["mixamo_f60"])
+    common = ["--asset", rig, "--checkpoint", model_path, "--steps", "8", "--text-encoder",
+              str(workspace["t5"])]
+    one = tmp_path / "one.bvh"
+    assert cli.main(["animate", *common, "--prompt", "walk", "--out", str(one)]) == 0
+    chained = tmp_path / "chain.bvh"
+    assert cli.main(["animate", *common, "--prompt", "walk", "--prompt", "run", "--chain",
+                     "--overlap", "10", "--blend", "5", "--out", str(chained)]) == 0
+    assert "110 frames: 2 chained windows of 60" in capsys.readouterr().out
+    a, b = io.load(one).animations[0], io.load(chained).animations[0]
+    assert b.num_frames == 110
+    # Frames before the seam are window 1, i.e. the single-window clip of the same seed.
+    assert _same_rotations(a.rotations, b.rotations[:60], atol=1e-6)
+    np.testing.assert_allclose(a.root_positions, b.root_positions[:60], atol=1e-4)
+    longer = tmp_path / "long.bvh"
+    assert cli.main(["animate", *common, "--prompt", "walk", "--frames", "100", "--foot-lock",
+                     "--out", str(longer)]) == 0
+    out = capsys.readouterr().out
+    assert "100 frames: 2 chained windows of 60" in out and "foot lock" in out
+    assert io.load(longer).animations[0].num_frames == 100
 
 
 def test_glb_in_glb_out_keeps_mesh_and_skin(workspace, tmp_path):

@@ -53,14 +53,18 @@ def default_blend(window: int, overlap: int) -> int:
 
 def describe(plan: Plan) -> str:
     """One line: 'N frames: n chained windows of T (overlaps a..b frames, then m blended)'."""
-    t, starts = plan.window, plan.starts
+    return describe_windows(plan.frames, plan.window, plan.starts, plan.blend)
+
+
+def describe_windows(frames: int, window: int, starts, blend: int) -> str:
+    """`describe` of N = `frames` frames in `window`-frame windows at `starts`."""
     if len(starts) == 1:
-        return f"{plan.frames} frames: one window"
-    ks = [a + t - b for a, b in zip(starts, starts[1:])]
+        return f"{frames} frames: one window"
+    ks = [a + window - b for a, b in zip(starts, starts[1:])]
     held = f"{ks[0]}" if min(ks) == max(ks) else f"{min(ks)}..{max(ks)}"
-    return (f"{plan.frames} frames: {len(starts)} chained windows of {t} (starting at frames "
+    return (f"{frames} frames: {len(starts)} chained windows of {window} (starting at frames "
             f"{', '.join(map(str, starts))}; {held} frames held from the previous window at each "
-            f"seam, then {plan.blend} blended)")
+            f"seam, then {blend} blended)")
 
 
 def windowed_plan(animator, rig, prompts, frames: int, *, first, reference=None, mask=None,

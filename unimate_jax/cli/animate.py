@@ -102,16 +102,23 @@ def main(argv=None) -> int:
 
 
 def animate_converted(args, src, paths, previews) -> int:
-    """`unimate animate` with a converted released model (`official.animator`)."""
-    if args.chain:
-        raise common.CommandError("--chain (motion expansion) is not supported for converted "
-                                  "models yet")
-    for flag, value in (("--overlap", args.overlap), ("--blend", args.blend),
-                        ("--single-window", args.single_window or None)):
-        if value is not None:
-            raise common.CommandError(f"{flag} is not supported for converted models (they "
-                                      "generate one 60-frame window)")
-    common.check_official_args(args)
+    """`unimate animate` with a converted released model (`official.animator`; long clips and
+    --chain in 60-frame windows, `official.expansion`)."""
+    if args.single_window:
+        raise common.CommandError("--single-window is not supported for converted models (they "
+                                  "generate 60-frame windows; longer clips chain them)")
+    frames = 60 if args.frames is None else args.frames
+    long = args.chain or frames > 60
+    if (args.overlap is not None or args.blend is not None) and not long:
+        raise common.CommandError("--overlap and --blend need --chain or --frames beyond the "
+                                  "released models' 60")
+    if args.chain and args.frames not in (None, 60):
+        raise common.CommandError("--frames with --chain: each segment of a converted model is "
+                                  "one 60-frame window")
+    if args.keyframes_from and frames != 60:
+        raise common.CommandError("--keyframes-from with a converted model holds frames of its "
+                                  "60-frame window; --frames must be 60")
+    common.check_official_args(args, frames=frames)
     timings = {}
     t0 = time.perf_counter()
     asset, source_file = io.load_source(src)
@@ -133,7 +140,8 @@ def animate_converted(args, src, paths, previews) -> int:
     rig = prepared.rig
     print(f"asset: {src} ({rig.num_joints} joints in {animator.slots} slots, "
           f"{len(asset.vertices)} vertices)")
-    print(f"facing pair: {rig.names[rig.face[0]]!r} / {rig.names[rig.face[1]]!r}")
+    print("facing pair: " + ("none (no facing alignment, the official sentinel)" if rig.face[0] < 0
+                             else f"{rig.names[rig.face[0]]!r} / {rig.names[rig.face[1]]!r}"))
     print(f"checkpoint: {args.checkpoint} (converted {animator.model.family}, normalization "
           f"{animator.normalization}, solver {animator.solver})")
     if keyframes is not None:
@@ -146,19 +154,41 @@ def animate_converted(args, src, paths, previews) -> int:
                                        seed=args.seed, samples=args.samples, steps=args.steps,
                                        cfg=args.cfg)
         print(f"keyframes: frames {list(at)} of {args.keyframes_from} held")
+    elif long:
+        from unimate_jax.applications.windows import describe_windows, window_starts
+        from unimate_jax.official import expansion
+
+        k, m = expansion.check_overlap(args.overlap, args.blend)
+        if args.chain:
+            starts = [i * (60 - k) for i in range(len(args.prompt))]
+            clips = expansion.chain(animator, prepared, args.prompt, overlap=k, blend=m,
+                                    seed=args.seed, samples=args.samples, steps=args.steps,
+                                    cfg=args.cfg)
+        else:
+            starts = window_starts(frames, 60, k)
+            clips = expansion.animate_long(animator, prepared, args.prompt, frames, overlap=k,
+                                           blend=m, seed=args.seed, samples=args.samples,
+                                           steps=args.steps, cfg=args.cfg)
+        print(describe_windows(clips[0].num_frames, 60, starts, m)
+              + ("; every window after the first runs the official replacement-style Euler"
+                 if len(starts) > 1 else ""))
     else:
         clips = animator.animate(prepared, args.prompt, seed=args.seed, steps=args.steps,
                                  cfg=args.cfg, samples=args.samples)
-    for key in ("text", "sample", "decode"):
-        timings[key] = animator.timings.get(key, 0.0)
+        if frames < 60:   # the released models generate 60 frames: the clip's first `frames`
+            clips = [c.replace(rotations=c.rotations[:frames],
+                               root_positions=c.root_positions[:frames]) for c in clips]
+    for key in ("text", "sample", "decode", "foot_lock"):
+        if key in animator.timings:
+            timings[key.replace("_", " ")] = animator.timings[key]
+    common.print_foot_lock(animator.last_foot_lock, [p.name for p in paths])
     t1 = time.perf_counter()
     for clip, path in zip(clips, paths):
         io.save_like(path, clip, asset, source_file, name=clip.name or "unimate",
                      replace=args.replace_animations)
     timings["write"] = time.perf_counter() - t1
     if previews:
-        prompts = [p for p in args.prompt for _ in range(args.samples)]
-        for clip, path, prompt in zip(clips, previews, prompts):
+        for clip, path, prompt in zip(clips, previews, applications.animate_titles(args)):
             render_preview(path, clip, asset if len(asset.vertices) else None, title=prompt)
     common.print_times(timings, t0)
     for path in list(paths) + list(previews):

@@ -227,7 +227,9 @@ def official_args(p: argparse.ArgumentParser) -> None:
                    help="flow ODE solver: the 50-point Euler grid (default) or the official "
                         "adaptive dopri5 (atol 1e-6, rtol 1e-3)")
     g.add_argument("--face", help="RIGHT,LEFT: the joint names of the facing pair (overrides the "
-                                  "rule on the joint names)")
+                                  "rule on the joint names); 'none': no facing alignment (the "
+                                  "official sentinel, for rigs without a left/right or head/tail "
+                                  "pair)")
 
 
 def is_converted(checkpoint) -> bool:
@@ -263,19 +265,17 @@ def face_pair(args):
     return tuple(parts)
 
 
-def check_official_args(args, *, keyframes: bool = False) -> None:
-    """Options of our own sampler that a converted model does not take: refused up front."""
-    for flag, value in (("--foot-lock", getattr(args, "foot_lock", False)),
-                        ("--root-trajectory", getattr(args, "root_trajectory", None)),
-                        ("--precision", getattr(args, "precision", None) == "bfloat16"
-                         and "bfloat16")):
-        if value:
-            raise CommandError(f"{flag} is not supported for converted models yet")
-    if getattr(args, "frames", None) not in (None, 60):
-        raise CommandError(f"--frames {args.frames}: the released models generate 60 frames")
-    if keyframes:
-        raise CommandError("keyframes, in-betweening, editing and expansion are not supported for "
-                           "converted models yet")
+def check_official_args(args, *, frames: int | None = None) -> None:
+    """Options of our own sampler that a converted model does not take: refused up front.
+
+    frames: the clip length the command makes of the 60-frame windows (animate: any); None:
+    --frames must be 60 (one window per clip)."""
+    if getattr(args, "root_trajectory", None):
+        raise CommandError("--root-trajectory is not supported for converted models (their root "
+                           "path is integrated from the velocity channels, as officially)")
+    if frames is None and getattr(args, "frames", None) not in (None, 60):
+        raise CommandError(f"--frames {args.frames}: the released models generate 60 frames "
+                           "(`unimate animate --frames N` chains windows for longer clips)")
     from unimate_jax.official.text import resolve
 
     resolve(getattr(args, "text_encoder", None))   # names what is missing before any work
@@ -307,5 +307,7 @@ def load_official(args, skeletons=()):
     _, _, width = model_limits(model)
     text = FlanT5.load(getattr(args, "text_encoder", None), width=width)
     animator = OfficialAnimator(model, text, normalization=args.normalization, solver=args.solver,
-                                face=face, source=str(args.checkpoint))
+                                face=face, source=str(args.checkpoint),
+                                foot_lock=getattr(args, "foot_lock", False),
+                                precision=getattr(args, "precision", None))
     return animator, t1 - t0, time.perf_counter() - t1

@@ -7,8 +7,10 @@
 
 Path: rig -> `official.condition`'s entries (joint names embedded once per rig) -> one batched
 `official.sample` per chunk (every rig of a model is padded to its slot count, so one compiled
-sampler serves them all) -> `official.to_animation` in the asset's frame, units and joint order.
-The released models generate 60 feature frames at the rig's model rate (30 fps for 30/60/120 fps
+sampler serves them all) -> `official.to_animation` in the asset's frame, units and joint order
+-> with `foot_lock`, `post.lock_and_measure` (the asset's frame is y up, as the official
+pipeline takes every asset). `precision="bfloat16"` runs the denoiser's compute in bfloat16
+(the model config's `dtype`; params stay float32). The released models generate 60 feature frames at the rig's model rate (30 fps for 30/60/120 fps
 sources); the flow starts from seeded Gaussian noise in (slots, 12, 60).
 
 The duck-typed part of `inference.Animator` that `inference.batch.sample_pairs` uses is kept:
@@ -92,11 +94,19 @@ class OfficialAnimator:
     """Prompts on rigs -> `Animation`s with a converted released model (see the module doc)."""
 
     def __init__(self, model, text, *, normalization: str | None = None, solver: str = "euler",
-                 face=None, source: str = ""):
+                 face=None, source: str = "", foot_lock: bool = False,
+                 precision: str | None = None):
         normalization = normalization or default_normalization(model)
         if normalization not in NORMALIZATIONS:
             raise OfficialRigError(f"unknown normalization {normalization!r}; choose from "
                                    f"{', '.join(NORMALIZATIONS)}")
+        if precision not in (None, "float32", "bfloat16"):
+            raise OfficialAnimateError(f"unknown precision {precision!r} (float32 or bfloat16)")
+        if precision and precision != model.config.model.get("dtype", "float32"):
+            # The model's compute dtype (params stay float32): one config key of the forward.
+            config = model.config.copy_and_resolve_references()
+            config.model.dtype = precision
+            model = dataclasses.replace(model, config=config)
         self.model = model
         self.text = text
         self.normalization = normalization
@@ -106,8 +116,10 @@ class OfficialAnimator:
         self.slots, self.max_depth, self.width = model_limits(model)
         mc = model.config.model
         self.cross_attention = mc.get("text_conditioning", "") == "cross_attention"
-        self.last_foot_lock: list = []
-        self.timings: dict = {}
+        self.foot_lock = bool(foot_lock)
+        self.last_foot_lock: list = []      # one `post.FootLockReport` per clip (foot_lock on)
+        self.timings: dict = {}             # seconds of the last call, by stage
+        self._reset()
 
     # -------------------------------------------------------------- what sample_pairs uses
     def check_frames(self, frames) -> int:
@@ -148,38 +160,83 @@ class OfficialAnimator:
 
         Noise: standard normal (slots, 12, 60) from numpy's generator seeded (seed, sample).
         Known values (keyframes, editing) are refused: see `check_request`."""
-        from unimate_jax.official.sample import sample
-
-        self.timings = {"text": 0.0, "sample": 0.0, "decode": 0.0, "compile": 0.0}
-        self.last_foot_lock = []
-        steps = DEFAULT_STEPS if steps is None else int(steps)
-        cfg = DEFAULT_CFG if cfg is None else float(cfg)
+        self._reset()
         out = []
         for start in range(0, len(requests), batch_size):
             part = list(requests[start:start + batch_size])
-            for r in part:
-                self.check_request(r)
-            t0 = time.perf_counter()
-            captions = {p: self._caption(p) for p in dict.fromkeys(r.prompt for r in part)}
-            conds = [{**r.rig.cond, **captions[r.prompt]} for r in part]
             # Pad the chunk to batch_size (repeating the last request) so every chunk, the last
             # one included, runs the same compiled sampler.
             pad = batch_size - len(part) if len(requests) > batch_size else 0
-            conds += [conds[-1]] * pad
-            noise = np.stack([
-                np.random.default_rng([int(r.seed) & 0xFFFFFFFF, int(r.sample)])
-                .standard_normal((self.slots, 12, WINDOW)).astype(np.float32)
-                for r in part + [part[-1]] * pad])
-            t1 = time.perf_counter()
-            self.timings["text"] += t1 - t0
-            x = sample(self.model, _stack(conds), noise, cfg_scale=cfg, solver=self.solver,
-                       num_steps=steps)
-            t2 = time.perf_counter()
-            self.timings["sample"] += t2 - t1
-            for r, feats in zip(part, x):
-                out.append(to_animation(r.rig.rig, feats, name=r.prompt or "unimate"))
-            self.timings["decode"] += time.perf_counter() - t2
+            feats = self.sample_features(part + [part[-1]] * pad, steps=steps, cfg=cfg)
+            out += self.finish([r.rig for r in part], feats, [r.prompt for r in part])
         return out
+
+    def sample_features(self, requests, known=None, mask=None, *, steps: int | None = None,
+                        cfg: float | None = None) -> np.ndarray:
+        """(B, slots, 12, 60) normalised features, one sampler call for the B `requests`.
+
+        Without `known`: the animator's solver on the official 50-point grid. With `known` and
+        `mask` (each broadcastable to (B, slots, 12, 60)): the official replacement-style Euler
+        (`steps` steps on linspace(0, 1, steps + 1); the masked entries set to (1 - t) eps +
+        t known at the start and after every step, eps the initial noise)."""
+        from unimate_jax.official.sample import sample
+
+        for r in requests:
+            self.check_request(r)
+        steps = DEFAULT_STEPS if steps is None else int(steps)
+        cfg = DEFAULT_CFG if cfg is None else float(cfg)
+        if known is not None and steps < 1:
+            raise OfficialAnimateError(f"steps={steps}: at least one Euler step")
+        if not cfg >= 1.0:
+            raise OfficialAnimateError(f"cfg must be >= 1.0, got {cfg}")
+        t0 = time.perf_counter()
+        captions = {p: self._caption(p) for p in dict.fromkeys(r.prompt for r in requests)}
+        cond = _stack([{**r.rig.cond, **captions[r.prompt]} for r in requests])
+        noise = np.stack([np.random.default_rng([int(r.seed) & 0xFFFFFFFF, int(r.sample)])
+                          .standard_normal((self.slots, 12, WINDOW)).astype(np.float32)
+                          for r in requests])
+        t1 = time.perf_counter()
+        if known is None:
+            x = sample(self.model, cond, noise, cfg_scale=cfg, solver=self.solver, num_steps=steps)
+        else:
+            x = replacement_sample(self.model, cond, noise, np.broadcast_to(known, noise.shape),
+                                   np.broadcast_to(mask, noise.shape), cfg_scale=cfg,
+                                   num_steps=steps)
+        self.timings["text"] = self.timings.get("text", 0.0) + t1 - t0
+        self.timings["sample"] = self.timings.get("sample", 0.0) + time.perf_counter() - t1
+        return x
+
+    def finish(self, rigs, feats, names, holds=None) -> list:
+        """`official.to_animation` of each clip's features (slots or J, 12, T) on its
+        `PreparedRig`, foot locked with `foot_lock` (`post.lock_and_measure` in the asset's
+        frame, y up as the official pipeline takes it; `holds`: optional (T, J) bool per clip,
+        held entries it must not move)."""
+        t0, locked = time.perf_counter(), self.timings.get("foot_lock", 0.0)
+        out = []
+        for k, (prepared, x, name) in enumerate(zip(rigs, feats, names)):
+            clip = to_animation(prepared.rig, x, name=name or "unimate")
+            if self.foot_lock:
+                clip = self.lock(prepared, clip, None if holds is None else holds[k])
+            out.append(clip)
+        self.timings["decode"] = self.timings.get("decode", 0.0) + (
+            time.perf_counter() - t0 - (self.timings.get("foot_lock", 0.0) - locked))
+        return out
+
+    def lock(self, prepared: PreparedRig, clip, hold=None):
+        """`clip` foot locked (`post.lock_and_measure`, y up), its report appended to
+        `last_foot_lock`; hold: optional (T, J) bool of entries it must not move."""
+        from unimate_jax.names import standardize
+        from unimate_jax.post import lock_and_measure
+
+        clip, report = lock_and_measure(clip, standardize(list(prepared.skeleton.names)), up=1,
+                                        hold=hold)
+        self.last_foot_lock.append(report)
+        self.timings["foot_lock"] = self.timings.get("foot_lock", 0.0) + report.seconds
+        return clip
+
+    def _reset(self) -> None:
+        self.timings = {"text": 0.0, "sample": 0.0, "decode": 0.0, "compile": 0.0}
+        self.last_foot_lock = []
 
     @staticmethod
     def check_request(request) -> None:
@@ -234,37 +291,28 @@ class OfficialAnimator:
                       *, seed: int = 0, samples: int = 1, steps: int | None = None,
                       cfg: float | None = None) -> list:
         """Clips holding `known` where `mask` (both (slots, 12, 60)): the official
-        replacement-style Euler (`num_steps` steps on linspace(0, 1, steps + 1); the held
-        entries are set to (1 - t) eps + t known at the start and after every step, with the
-        initial noise eps), `samples` per prompt, prompt-major."""
+        replacement-style Euler (`sample_features`), `samples` per prompt, prompt-major."""
         from unimate_jax.inference.request import Request
 
-        steps = DEFAULT_STEPS if steps is None else int(steps)
-        cfg = DEFAULT_CFG if cfg is None else float(cfg)
-        if steps < 1:
-            raise OfficialAnimateError(f"steps={steps}: at least one Euler step")
-        if not cfg >= 1.0:
-            raise OfficialAnimateError(f"cfg must be >= 1.0, got {cfg}")
         if isinstance(prompts, str):
             prompts = [prompts]
         reqs = [Request(prepared, p, seed, k, WINDOW) for p in prompts for k in range(samples)]
-        self.timings = {"text": 0.0, "sample": 0.0, "decode": 0.0, "compile": 0.0}
-        self.last_foot_lock = []
-        t0 = time.perf_counter()
-        captions = {p: self._caption(p) for p in dict.fromkeys(prompts)}
-        cond = _stack([{**prepared.cond, **captions[r.prompt]} for r in reqs])
-        noise = np.stack([np.random.default_rng([int(r.seed) & 0xFFFFFFFF, int(r.sample)])
-                          .standard_normal((self.slots, 12, WINDOW)).astype(np.float32)
-                          for r in reqs])
-        t1 = time.perf_counter()
-        self.timings["text"] = t1 - t0
-        x = replacement_sample(self.model, cond, noise, np.broadcast_to(known, noise.shape),
-                               np.broadcast_to(mask, noise.shape), cfg_scale=cfg, num_steps=steps)
-        t2 = time.perf_counter()
-        self.timings["sample"] = t2 - t1
-        out = [to_animation(prepared.rig, feats, name=r.prompt or "unimate")
-               for r, feats in zip(reqs, x)]
-        self.timings["decode"] = time.perf_counter() - t2
+        self._reset()
+        x = self.sample_features(reqs, known, mask, steps=steps, cfg=cfg)
+        return self.finish([prepared] * len(reqs), x, [r.prompt for r in reqs],
+                           [self.hold(prepared, mask)] * len(reqs))
+
+    def hold(self, prepared: PreparedRig, mask: np.ndarray) -> np.ndarray:
+        """(60, J) bool in the asset's joint order: joints with a held slot at a frame (slot j
+        carries joint j's position and velocity and its parent's rotation, so a held slot also
+        holds its parent), what foot locking must leave alone."""
+        rig = prepared.rig
+        slot = np.asarray(mask, bool)[:rig.num_joints].any(axis=1).T      # (60, J) canonical
+        held = slot.copy()
+        for c in range(1, rig.num_joints):
+            held[:, rig.parents[c]] |= slot[:, c]
+        out = np.zeros_like(held)
+        out[:, rig.order] = held
         return out
 
     def animate(self, rig: PreparedRig, prompts, *, frames=None, seed: int = 0,
