@@ -2,7 +2,8 @@
 export back to the converted format.
 
 The model is a converted fixture (`tests/data/official/<family>/`, random weights, 6 joint slots);
-the clips are zoo fish cut to 5 joints (the model takes 5 <= joints < slots) with their captions.
+the clips are zoo fish cut to 5 joints (the model takes 5 <= joints < slots) with their captions,
+as motion files and as a `unimate preprocess` shard folder.
 """
 from __future__ import annotations
 
@@ -202,6 +203,58 @@ def test_finetune_resume_export(setup):
     y0 = official.forward(init, fx["x"], fx["timesteps"], cond)
     y1 = official.forward(tuned, fx["x"], fx["timesteps"], cond)
     assert np.all(np.isfinite(y1)) and np.max(np.abs(y1 - y0)) > 1e-5
+
+
+def test_finetune_from_preprocessed_shards(setup, capsys):
+    """A `unimate preprocess` shard folder trains as the motion files it came from: the trainer's
+    batches agree within 1e-5 (same clips, starts, windows, conditioning and captions), one
+    clip at 60 fps included (the official rule strides it by 2, curation resampled it to 30
+    fps: the same poses); the run finishes and exports. Runs after the resume test with its
+    config, so the train step comes from the compilation cache."""
+    import dataclasses
+    from unimate_jax.cli import main
+    from unimate_jax.data.shards import ShardedDataset
+    from unimate_jax.names import FacingPair
+    tmp, model_path, clips = setup
+    src, shards = tmp / "shard_src", tmp / "shards"
+    shutil.copytree(clips, src)
+    fast = src / "fish_1" / "turn_left_1.bvh"
+    save_bvh(fast, load_bvh(fast).replace(fps=60.0))
+    assert main(["preprocess", str(src), "--out", str(shards), "--quiet"]) == 0
+    capsys.readouterr()
+
+    config = run_config(shards, 4)
+    model, _, config = ot.load_init(model_path, config)
+    assert ot.data_folder(config) == shards
+    text = ot.text_source(config)
+    from_files = ot.load_clips(src, model, text, stream=None)
+    from_shards = ot.load_clips(shards, model, text, stream=None)
+    assert [c.name[:-2] for c in from_files] == [c.name.split("/", 1)[1] for c in from_shards]
+    assert [(c.rig.fps, c.rig.step, c.frames) for c in from_shards] == [(30, 1, 79)] * 2 + [(30, 1, 39)]
+    assert [(c.rig.step, c.frames) for c in from_files] == [(1, 79), (1, 79), (2, 39)]
+    worst = 0.0
+    for step in range(3):                  # draws every clip, at starts 0, 11 and 12
+        a = ot.Batches(from_files, 2, 0, config.model).batch_at(step)
+        b = ot.Batches(from_shards, 2, 0, config.model).batch_at(step)
+        assert sorted(a) == sorted(b)
+        for k in a:
+            assert a[k].shape == b[k].shape and a[k].dtype == b[k].dtype, k
+            if a[k].dtype.kind in "biu":
+                np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+            else:
+                worst = max(worst, float(np.max(np.abs(a[k] - b[k]))))
+    assert worst < 1e-5, worst             # measured 9.6e-7 (float32 shard features)
+    # a shard clip without a facing pair is skipped, not guessed
+    record = ShardedDataset(shards)[0]
+    bare = dataclasses.replace(record, facing=FacingPair(None, None, "empty", False))
+    assert ot.shard_clip(bare).skip and ot.shard_clip(record).face == ("PelvicFin_R", "PelvicFin_L")
+
+    run = ot.finetune(config, tmp / "from_shards", model_path, stream=None)
+    lines = [json.loads(l) for l in (tmp / "from_shards" / "metrics.jsonl").read_text().splitlines()]
+    assert [r["step"] for r in lines] == [1, 2, 3, 4] and all(np.isfinite(r["loss"]) for r in lines)
+    tuned = official.load(ot.export(tmp / "from_shards", tmp / "from_shards.npz"))
+    for x, y in zip(jax.tree.leaves(tuned.params), jax.tree.leaves(run.state.ema_params)):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
 
 
 def test_cli_train_init_from_errors(setup, tmp_path, capsys):

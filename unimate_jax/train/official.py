@@ -5,10 +5,12 @@ EMA, AdamW, sharding, Orbax checkpoints, metrics) is ours. Only the loss functio
 batches differ from `train.loop`:
 
 - data: motion files (`data.dir` a folder of .bvh/.glb/.gltf/.fbx, or the procedural zoo's BVH
-  folder when `data.dir` is empty), each clip conditioned with `official.condition` and cut into
-  60-frame windows with `official.encode` (the family's statistics), the text through the run's
-  text source (FLAN-T5 from `--text-encoder`, or "hashing" for tests); clips whose rig the model
-  cannot take (too many joints, no facing pair) are skipped with a count;
+  folder when `data.dir` is empty) or a shard folder of `unimate preprocess` (each clip's stored
+  features decoded back to an `Animation` on its canonical skeleton at the curation's 30 fps,
+  its stored facing pair and captions); each clip conditioned with `official.condition` and cut
+  into 60-frame windows with `official.encode` (the family's statistics), the text through the
+  run's text source (FLAN-T5 from `--text-encoder`, or "hashing" for tests); clips whose rig the
+  model cannot take (too many joints, no facing pair) are skipped with a count;
 - loss: the official flow-matching objective (`loss_terms`): linear path x_t = t x1 + (1-t) x0,
   t ~ U[0, 1), velocity target x1 - x0, plus `lambda_geo` x geodesic distance of the 6-D
   rotations and `lambda_smooth` x squared frame differences of the velocity channels of the
@@ -35,7 +37,8 @@ import numpy as np
 from unimate_jax.errors import UnimateError
 from unimate_jax.fileio import atomic_write_text
 from unimate_jax.inference.model_file import ModelFileError
-from unimate_jax import io
+from unimate_jax import io, motion
+from unimate_jax.data.shards import MANIFEST, ShardedDataset
 from unimate_jax.model.fingerprint import fingerprint
 from unimate_jax.official import condition, load, model_file
 from unimate_jax.official.condition import caption, model_limits
@@ -59,6 +62,8 @@ from unimate_jax.train.task import zoo_dataset_dir
 
 OFFICIAL_FILE = "official.json"        # beside the checkpoints: what `export` needs
 MOTION_SUFFIXES = (".bvh", ".glb", ".gltf", ".fbx")
+SHARD_FPS = 30.0   # the curation's canonical rate (`curation.default_config().fps`): the
+                   # manifest does not record it, so shards curated at another rate read as 30
 DEFAULT_WEIGHTS = {"lambda_geo": 0.5, "lambda_smooth": 0.1, "cond_mask_prob": 0.1}
 
 
@@ -301,6 +306,61 @@ def _animations(path: pathlib.Path):
     return list(io.load(path).animations)
 
 
+@dataclasses.dataclass
+class _Source:
+    """A clip before conditioning: its name, animation, facing override, caption texts; or,
+    with `skip` set, why it cannot be used."""
+
+    name: str
+    animation: Any = None
+    face: Any = None                # (right, left) raw joint names, or None for our facing rule
+    texts: Sequence[str] = ()
+    pair: tuple | None = None       # the stored (right, left, body_axis) the rig must face by
+    skip: str | None = None
+
+
+def _file_sources(folder: pathlib.Path, files: Sequence[pathlib.Path]):
+    """Every animation of the motion files, captions from the folder's captions.json."""
+    caps = _captions(folder)
+    for path in files:
+        rel = path.relative_to(folder).as_posix()
+        for k, anim in enumerate(_animations(path)):
+            yield _Source(f"{rel}#{k}", anim, None, caps.get(rel, []))
+
+
+def shard_clip(record) -> _Source:
+    """A shard `ClipRecord` as a clip to condition: its (T, J, 12) features decoded with
+    `motion.decode` (the stored rotations and root path; FK from the canonical rest offsets
+    reproduces the canonical clip) at `SHARD_FPS`, its stored facing pair, its captions.
+
+    A lateral pair becomes `face=` (raw names); `condition` takes no body-axis override, so a
+    body-axis pair goes by our facing rule (the rule curation applied to the same names) and the
+    result is checked against the stored pair in `load_clips`. No pair: skipped.
+    """
+    f = record.facing
+    right, left = getattr(f, "right", None), getattr(f, "left", None)
+    if right is None or left is None:
+        return _Source(record.clip_id, skip="no facing pair in the shard (the rig has no "
+                                            "mirrored Right/Left part and no head and tail)")
+    try:
+        anim = motion.decode(record.features, record.skeleton, fps=SHARD_FPS, name=record.clip_id)
+    except UnimateError as e:
+        return _Source(record.clip_id, skip=str(e).split(";")[0][:80])
+    names = record.skeleton.names
+    body_axis = bool(getattr(f, "body_axis", False))
+    pair = (names[int(right)], names[int(left)], body_axis)
+    return _Source(record.clip_id, anim, None if body_axis else pair[:2], list(record.captions), pair)
+
+
+def _shard_sources(folder: pathlib.Path):
+    for record in ShardedDataset(folder, cache_shards=1):
+        yield shard_clip(record)
+
+
+def is_shard_folder(folder) -> bool:
+    return (pathlib.Path(folder) / MANIFEST).is_file()
+
+
 def _text_fns(text):
     """(embed, embed_tokens) of a text source: FlanT5 (embed_tokens) or ours (encode)."""
     tokens = getattr(text, "embed_tokens", None) or getattr(text, "encode", None)
@@ -320,40 +380,56 @@ def check_normalization(model, normalization: str | None = None) -> str:
 
 
 def load_clips(folder, model, text, normalization: str | None = None, stream=sys.stderr) -> list[Clip]:
-    """Every clip of the motion files under `folder` the model can take, conditioned."""
+    """Every clip under `folder` the model can take, conditioned: the animations of its motion
+    files (captions from its captions.json), or, for a shard folder (`manifest.json`), its
+    clips (`shard_clip`)."""
 
     normalization = check_normalization(model, normalization)
     folder = pathlib.Path(folder)
-    files = motion_files(folder)
-    if not files:
-        raise FinetuneError(f"{folder}: no motion files ({', '.join(MOTION_SUFFIXES)})")
-    caps = _captions(folder)
+    if is_shard_folder(folder):
+        sources, what = _shard_sources(folder), "shard clips"
+    else:
+        files = motion_files(folder)
+        if not files:
+            raise FinetuneError(f"{folder}: no motion files ({', '.join(MOTION_SUFFIXES)})")
+        sources, what = _file_sources(folder, files), "files"
     embed, embed_tokens = _text_fns(text)
     _, _, width = model_limits(model)
-    clips, skipped = [], {}
-    for path in files:
-        rel = path.relative_to(folder).as_posix()
-        for k, anim in enumerate(_animations(path)):
-            try:
-                cond, rig = condition(anim, model, embed, family=normalization)
-                n = features(rig, *canonical_motion(rig, anim)).shape[0]
-            except UnimateError as e:
-                reason = str(e).split(";")[0][:80]
-                skipped[reason] = skipped.get(reason, 0) + 1
-                continue
-            if n < 1:
-                skipped["fewer than 2 frames"] = skipped.get("fewer than 2 frames", 0) + 1
-                continue
-            entries = []
-            for c in caps.get(rel, []):
-                e = caption(c, embed, embed_tokens, width)
-                entries.append((e["caption_emb"][0], e["caption_tokens"][0]))
-            clips.append(Clip(f"{rel}#{k}", cond, rig, anim, int(n), entries))
+    clips, skipped, seen = [], {}, 0
+
+    def skip(reason):
+        skipped[reason] = skipped.get(reason, 0) + 1
+
+    for src in sources:
+        seen += 1
+        if src.skip:
+            skip(src.skip)
+            continue
+        anim = src.animation
+        try:
+            cond, rig = condition(anim, model, embed, face=src.face, family=normalization)
+            n = features(rig, *canonical_motion(rig, anim)).shape[0]
+        except UnimateError as e:
+            skip(str(e).split(";")[0][:80])
+            continue
+        if src.pair is not None and (rig.names[rig.face[0]], rig.names[rig.face[1]],
+                                     rig.body_axis) != tuple(src.pair):
+            skip("the facing rule no longer gives the shard's stored facing pair")
+            continue
+        if n < 1:
+            skip("fewer than 2 frames")
+            continue
+        entries = []
+        for c in src.texts:
+            e = caption(c, embed, embed_tokens, width)
+            entries.append((e["caption_emb"][0], e["caption_tokens"][0]))
+        clips.append(Clip(src.name, cond, rig, anim, int(n), entries))
     if stream is not None and skipped:
         for reason, count in sorted(skipped.items()):
             print(f"skipped {count} clip(s): {reason}", file=stream)
     if not clips:
-        raise FinetuneError(f"{folder}: no clip the model can take ({len(files)} files; "
+        count = len(files) if what == "files" else seen
+        raise FinetuneError(f"{folder}: no clip the model can take ({count} {what}; "
                             + "; ".join(f"{c}x {r}" for r, c in skipped.items()) + ")")
     return clips
 
@@ -436,12 +512,10 @@ def text_source(config, text_encoder=None):
 
 
 def data_folder(config) -> pathlib.Path:
-    """`data.dir` (a folder of motion files) or the cached zoo's BVH folder."""
+    """`data.dir` (a folder of motion files or a shard folder of `unimate preprocess`) or the
+    cached zoo's BVH folder."""
     if config.data.dir:
         path = pathlib.Path(config.data.dir).expanduser()
-        if (path / "manifest.json").is_file():
-            raise FinetuneError(f"{path} is a shard folder: fine-tuning a converted model reads the "
-                                "motion files themselves (pass their folder as --data)")
         if not path.is_dir():
             raise FinetuneError(f"--data {path}: no such folder")
         return path
