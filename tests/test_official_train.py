@@ -244,10 +244,11 @@ def test_finetune_from_preprocessed_shards(setup, capsys):
             else:
                 worst = max(worst, float(np.max(np.abs(a[k] - b[k]))))
     assert worst < 1e-5, worst             # measured 9.6e-7 (float32 shard features)
-    # a shard clip without a facing pair is skipped, not guessed
+    # a shard clip without a facing pair takes the official sentinel (no facing alignment)
     record = ShardedDataset(shards)[0]
     bare = dataclasses.replace(record, facing=FacingPair(None, None, "empty", False))
-    assert ot.shard_clip(bare).skip and ot.shard_clip(record).face == ("PelvicFin_R", "PelvicFin_L")
+    assert ot.shard_clip(bare).face == "none" and not ot.shard_clip(bare).skip
+    assert ot.shard_clip(record).face == ("PelvicFin_R", "PelvicFin_L")
 
     run = ot.finetune(config, tmp / "from_shards", model_path, stream=None)
     lines = [json.loads(l) for l in (tmp / "from_shards" / "metrics.jsonl").read_text().splitlines()]

@@ -30,7 +30,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "(default objaverse, or the model's only set)")
     p.add_argument("--workdir", required=True, help="checkpoints + metrics.jsonl go here")
     p.add_argument("--steps", type=int, help="override train.steps")
-    p.add_argument("--data", help="preprocessed shard directory (overrides data.dir)")
+    p.add_argument("--data", help="preprocessed shard directory (overrides data.dir); with "
+                                  "--init-from also a folder of motion files")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override any config key, e.g. --set train.batch_size=16 (repeatable)")
     # Multi-process plumbing (launch/local_multiprocess.py sets these; SLURM needs none).

@@ -47,6 +47,7 @@ from unimate_jax.official.forward import apply
 from unimate_jax.official.model_file import read_meta
 from unimate_jax.official.params import from_state_dict, state_dict_shapes
 from unimate_jax.official.representation import WINDOW, canonical_motion, encode, features
+from unimate_jax.official.rig import NO_FACING, face_or_sentinel
 from unimate_jax.official.text import FlanT5
 from unimate_jax.text.hashing import HashingTextEncoder
 from unimate_jax.train import sharding as shd, task
@@ -335,17 +336,17 @@ def shard_clip(record) -> _Source:
 
     A lateral pair becomes `face=` (raw names); `condition` takes no body-axis override, so a
     body-axis pair goes by our facing rule (the rule curation applied to the same names) and the
-    result is checked against the stored pair in `load_clips`. No pair: skipped.
+    result is checked against the stored pair in `load_clips`. No pair: the official sentinel
+    (no facing alignment, `face="none"`), as the release's training data takes such rigs.
     """
     f = record.facing
     right, left = getattr(f, "right", None), getattr(f, "left", None)
-    if right is None or left is None:
-        return _Source(record.clip_id, skip="no facing pair in the shard (the rig has no "
-                                            "mirrored Right/Left part and no head and tail)")
     try:
         anim = motion.decode(record.features, record.skeleton, fps=SHARD_FPS, name=record.clip_id)
     except UnimateError as e:
         return _Source(record.clip_id, skip=str(e).split(";")[0][:80])
+    if right is None or left is None:
+        return _Source(record.clip_id, anim, NO_FACING, list(record.captions))
     names = record.skeleton.names
     body_axis = bool(getattr(f, "body_axis", False))
     pair = (names[int(right)], names[int(left)], body_axis)
@@ -407,7 +408,8 @@ def load_clips(folder, model, text, normalization: str | None = None, stream=sys
             continue
         anim = src.animation
         try:
-            cond, rig = condition(anim, model, embed, face=src.face, family=normalization)
+            cond, rig = condition(anim, model, embed, family=normalization,
+                                  face=face_or_sentinel(anim.skeleton, src.face))
             n = features(rig, *canonical_motion(rig, anim)).shape[0]
         except UnimateError as e:
             skip(str(e).split(";")[0][:80])
