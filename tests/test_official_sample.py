@@ -94,8 +94,13 @@ def _rel(got, want, valid):
 @pytest.mark.parametrize("family", FAMILIES)
 def test_euler_matches_official(tmp_path, family):
     model, z, cond, valid = _fixture(family, tmp_path)
-    got, info = sample(model, cond, z["noise"], cfg_scale=3.0, solver="euler", return_info=True)
+    # Only the slots up to the batch's largest rig are integrated (slot_multiple=1: no rounding
+    # up, so the fixtures' padded slots are really cut); the valid joints do not depend on the
+    # others.
+    got, info = sample(model, cond, z["noise"], cfg_scale=3.0, solver="euler", return_info=True,
+                       slot_multiple=1)
     assert info["nfe"] == int(z["euler_nfe"]) == 49 and info["forwards"] == 98
+    assert info["slots"] == cond["n_joints"].max() < z["noise"].shape[1]
     assert _rel(got, z["euler"], valid) < 1e-3
     got1 = sample(model, cond, z["noise"], cfg_scale=1.0, solver="euler")
     assert _rel(got1, z["euler_cfg1"], valid) < 1e-3

@@ -215,7 +215,12 @@ def print_times(timings: dict, t0: float) -> None:
 TEXT_ENCODER_ENV = "UNIMATE_TEXT_ENCODER"
 
 
-def official_args(p: argparse.ArgumentParser) -> None:
+FACE_HELP = ("RIGHT,LEFT: the joint names of the facing pair (overrides the rule on the joint "
+             "names); 'none': no facing alignment (the official sentinel, for rigs without a "
+             "left/right or head/tail pair)")
+
+
+def official_args(p: argparse.ArgumentParser, face_help: str = FACE_HELP) -> None:
     """--text-encoder, --normalization, --solver, --face (converted released models only)."""
     g = p.add_argument_group("converted released models (--checkpoint of `unimate convert`)")
     g.add_argument("--text-encoder", help="local google/flan-t5-base folder (as `hf download` "
@@ -226,10 +231,7 @@ def official_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--solver", choices=("euler", "dopri5"), default="euler",
                    help="flow ODE solver: the 50-point Euler grid (default) or the official "
                         "adaptive dopri5 (atol 1e-6, rtol 1e-3)")
-    g.add_argument("--face", help="RIGHT,LEFT: the joint names of the facing pair (overrides the "
-                                  "rule on the joint names); 'none': no facing alignment (the "
-                                  "official sentinel, for rigs without a left/right or head/tail "
-                                  "pair)")
+    g.add_argument("--face", help=face_help)
 
 
 def is_converted(checkpoint) -> bool:

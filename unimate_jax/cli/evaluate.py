@@ -56,7 +56,8 @@ def converted_setup(args) -> tuple[dict, object]:
     def load(split):
         # The rigs whose names give no pair are checked with the sentinel once the model is
         # loaded (`load_official` checks the others with `face` before the text encoder loads).
-        from unimate_jax.eval.generate import SplitFacing, split_rigs
+        from unimate_jax.eval.generate import split_rigs
+        from unimate_jax.official.animator import AUTO_FACE
         from unimate_jax.official.animator import check_rig
         from unimate_jax.official.rig import OfficialRigError
 
@@ -72,7 +73,9 @@ def converted_setup(args) -> tuple[dict, object]:
         if sentinel:
             print(f"facing: no facing pair in the joint names of {', '.join(n for _, _, n in sentinel)}: "
                   "generated without facing alignment (the official sentinel)")
-        return SplitFacing(animator)
+        if face is None:
+            animator.face = AUTO_FACE
+        return animator
     return settings, load
 
 
@@ -99,11 +102,9 @@ def main(argv=None) -> int:
     p.add_argument("--text-model", help="the text-consistency judge (.npz; default: the bundled one)")
     p.add_argument("--json", help="report JSON (default: OUT/report.json)")
     p.add_argument("--markdown", help="report Markdown (default: OUT/report.md)")
-    common.official_args(p)
-    # (argparse has no public setter for a help text: evaluate's --face takes only `none`)
-    p._option_string_actions["--face"].help = (
+    common.official_args(p, face_help=(
         "none: no facing alignment on every rig (the official sentinel); default: each rig's "
-        "own facing pair, and the sentinel for a rig whose joint names give none")
+        "own facing pair, and the sentinel for a rig whose joint names give none"))
     args = p.parse_args(argv)
 
     checkpoint = None if args.checkpoint == "default" else pathlib.Path(args.checkpoint)

@@ -9,8 +9,8 @@ model, its `settings`: normalization, solver, text encoder, face), and a folder 
 a different setup is refused.
 
 A converted released model runs through `official.animator.OfficialAnimator` (a `loader` of the
-CLI builds it) wrapped in `SplitFacing`: a split has many rigs, so each rig gets its own facing
-pair, and a rig whose joint names give none (the zoo's robot arm and desk lamp) the official
+CLI builds it) with `face="auto"`: a split has many rigs, so each rig gets its own facing pair,
+and a rig whose joint names give none (the zoo's robot arm and desk lamp) the official
 sentinel: no facing alignment (`official.rig.face_or_sentinel`).
 """
 from __future__ import annotations
@@ -142,24 +142,6 @@ def split_rigs(split: Split, face=None) -> list[tuple]:
         fps = loaded.animations[0].fps if loaded.animations else 30.0
         out.append((rig, loaded.skeleton, fps, face_or_sentinel(loaded.skeleton, face)))
     return out
-
-
-class SplitFacing:
-    """An `OfficialAnimator` for a whole split: `prepare` gives each rig the facing of
-    `official.rig.face_or_sentinel` (the animator's own `face` when set, else the rig's pair, or
-    no facing alignment where its names give none); everything else is the animator's."""
-
-    def __init__(self, animator):
-        self.animator = animator
-
-    def prepare(self, asset, face=None):
-        from unimate_jax.official.rig import face_or_sentinel
-
-        face = face if face is not None else self.animator.face
-        return self.animator.prepare(asset, face=face_or_sentinel(asset.skeleton, face))
-
-    def __getattr__(self, name):
-        return getattr(self.animator, name)
 
 
 def sampling_cost(out) -> dict | None:

@@ -29,9 +29,10 @@ import numpy as np
 from unimate_jax.errors import UnimateError
 from unimate_jax.official.condition import caption, load_asset, model_limits, rig_conditioning
 from unimate_jax.official.representation import WINDOW, to_animation
-from unimate_jax.official.rig import OfficialRigError, Rig, build_rig
+from unimate_jax.official.rig import OfficialRigError, Rig, build_rig, face_or_sentinel
 
 NORMALIZATIONS = ("objaverse", "mixamo", "truebones")
+AUTO_FACE = "auto"     # face=: each rig's own pair, the official sentinel where it has none
 DEFAULT_CFG = 3.0      # the official sampler's guidance scale
 DEFAULT_STEPS = 50     # the official time grid: linspace(0, 1, 50)
 
@@ -43,7 +44,8 @@ class OfficialAnimateError(UnimateError, ValueError):
 @dataclasses.dataclass(frozen=True, eq=False)
 class PreparedRig:
     """A rig ready for sampling: the official `Rig`, its joint-axis cond (batch of one, padded
-    to `bucket` = the model's slots) and the asset it came from."""
+    to the model's slots), its `bucket` (the slots its Euler sample integrates) and the asset
+    it came from."""
 
     rig: Rig
     cond: dict
@@ -111,7 +113,7 @@ class OfficialAnimator:
         self.text = text
         self.normalization = normalization
         self.solver = solver
-        self.face = face
+        self.face = face    # (right, left) raw names, "none" (sentinel), AUTO_FACE or None
         self.source = source
         self.slots, self.max_depth, self.width = model_limits(model)
         mc = model.config.model
@@ -137,8 +139,10 @@ class OfficialAnimator:
             fps = asset.animations[0].fps if asset.animations else 30.0
         else:
             skeleton, fps = load_asset(asset)
-        rig = check_rig(self.model, skeleton, fps, self.normalization,
-                        face if face is not None else self.face)
+        face = face if face is not None else self.face
+        if face == AUTO_FACE:
+            face = face_or_sentinel(skeleton)
+        rig = check_rig(self.model, skeleton, fps, self.normalization, face)
         names = np.asarray(self.text.embed(list(rig.clean_names)), np.float32)
         if names.shape != (rig.num_joints, self.width):
             raise OfficialRigError(f"the text encoder gives {names.shape[-1]}-wide embeddings; "
@@ -148,7 +152,12 @@ class OfficialAnimator:
         # Only what the denoiser reads: the rest (parents, stats rows) is per-rig, not batched.
         cond = {k: v for k, v in rig_conditioning(rig, self.slots, names).items() if k in COND_KEYS}
         self.timings["rig_text"] = time.perf_counter() - t0
-        return PreparedRig(rig=rig, cond=cond, bucket=self.slots, asset=asset)
+        # The Euler samplers integrate the slots up to the chunk's largest rig (rounded up to
+        # 8, `official.sample.trimmed_slots`): rigs of one bucket share a compiled sampler.
+        from unimate_jax.official.sample import trimmed_slots
+
+        bucket = trimmed_slots({"n_joints": [rig.num_joints]}, self.slots)
+        return PreparedRig(rig=rig, cond=cond, bucket=bucket, asset=asset)
 
     def _caption(self, prompt: str) -> dict:
         tokens = self.text.embed_tokens if self.cross_attention else None
@@ -360,15 +369,18 @@ def replacement_sample(model, cond: dict, noise, known, mask, cfg_scale: float =
                        num_steps: int = DEFAULT_STEPS) -> np.ndarray:
     """(B, J, 12, T): fixed-step Euler from `noise` with the `mask`ed entries pinned to the
     linear path toward `known` (all (B, J, 12, T)); CFG as `official.sample` (one 2B forward,
-    unconditional at cfg_scale 1)."""
+    unconditional at cfg_scale 1); only the `trimmed_slots` are integrated (`official.sample`),
+    the padded slots of the result hold their initial noise."""
     import jax.numpy as jnp
 
-    from unimate_jax.official.sample import _cond_arrays
+    from unimate_jax.official.sample import _cond_arrays, trim_cond, trimmed_slots
 
     mc = model.config.model
     fn = _replacement_sampler(json.dumps(mc.to_dict(), sort_keys=True, default=list),
                               int(num_steps), cfg_scale > 1.0)
-    x = fn(model.params, _cond_arrays(cond), jnp.asarray(np.asarray(noise, np.float32)),
-           jnp.asarray(np.asarray(known, np.float32)), jnp.asarray(np.asarray(mask, bool)),
-           jnp.float32(cfg_scale))
-    return np.asarray(x)
+    noise = np.asarray(noise, np.float32)
+    n = trimmed_slots(cond, noise.shape[1])
+    x = fn(model.params, _cond_arrays(trim_cond(cond, n)), jnp.asarray(noise[:, :n]),
+           jnp.asarray(np.asarray(known, np.float32)[:, :n]),
+           jnp.asarray(np.asarray(mask, bool)[:, :n]), jnp.float32(cfg_scale))
+    return np.concatenate([np.asarray(x), noise[:, n:]], axis=1)

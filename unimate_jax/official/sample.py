@@ -11,7 +11,13 @@ Semantics of the official `Sampler.sample_ode` + `ClassifierFreeSampleModel`:
     follows its stepping: the last step may run past t = 1, the value at 1 is interpolated);
     `solver="euler"`: torchdiffeq's fixed-grid Euler on the same saved times (num_steps - 1
     steps, the velocity taken at each step's start).
-Padded joints and frames are integrated like the rest and not zeroed (as officially).
+Padded joint slots: the denoiser masks them out of every attention and pooling, so the valid
+joints' outputs do not depend on them (measured on every family's fixture: 1.7e-6 relative at
+most, float32 rounding). The Euler paths therefore integrate only the first `trimmed_slots`
+slots (the batch's largest joint count rounded up to `slot_multiple`, 8), which on a 41-joint rig
+in the 71 slots of the v2 families is 48/71 of the work; the padded slots of the result hold
+their initial noise. dopri5 integrates every slot, as officially: its error norm, and so its
+steps, include the padded entries. Padded frames are integrated like the rest (as officially).
 """
 from __future__ import annotations
 
@@ -93,6 +99,30 @@ def _sampler(cfg_json: str, solver: str, num_steps: int, guided: bool, atol: flo
     return jax.jit(run)
 
 
+# Conditioning entries with joint-slot axes (after the batch axis): how to trim them.
+_SLOT_AXES = {"tpos_first_frame": 1, "tpos_first_frame_parents": 1, "joint_depths": 1,
+              "spectral_feats": 1, "joint_names_emb": 1, "joint_relations": 2, "graph_dist": 2}
+SLOT_MULTIPLE = 8
+
+
+def trimmed_slots(cond: dict, slots: int, multiple: int | None = SLOT_MULTIPLE) -> int:
+    """The slots an Euler sample integrates: max n_joints rounded up to `multiple`, at most
+    `slots` (`multiple` None: all of them)."""
+    if not multiple:
+        return int(slots)
+    n = int(np.max(np.asarray(cond["n_joints"])))
+    return int(min(slots, -(-n // int(multiple)) * int(multiple)))
+
+
+def trim_cond(cond: dict, n: int) -> dict:
+    """`cond` with its joint-slot axes cut to the first `n` slots."""
+    out = {}
+    for k, v in cond.items():
+        axes = _SLOT_AXES.get(k, 0)
+        out[k] = v if not axes or v is None else np.asarray(v)[(slice(None),) + (slice(0, n),) * axes]
+    return out
+
+
 def _model_section(model):
     config = model.config
     return config.model if "model" in config else config
@@ -113,13 +143,14 @@ def _cond_arrays(cond: dict) -> dict:
 
 def sample(model, cond: dict, noise, cfg_scale: float = 3.0, solver: str = "dopri5",
            num_steps: int = 50, *, atol: float = ATOL, rtol: float = RTOL,
-           return_info: bool = False):
+           return_info: bool = False, slot_multiple: int | None = SLOT_MULTIPLE):
     """The official sampler's output (B, J, 12, T) (normalised features) from `noise`.
 
     model: an `OfficialModel`; cond: official names -> arrays (extra keys ignored); noise
     (B, J, 12, T). With `return_info`, also a dict: `nfe` (velocity evaluations),
     `forwards` (denoiser batch rows / B: 2 per evaluation with CFG), `accepted`, `rejected`,
-    `t_end` (end of the last step)."""
+    `t_end` (end of the last step), `slots` (the slots integrated). slot_multiple: Euler
+    integrates `trimmed_slots` (module docstring; None: every slot)."""
     if solver not in SOLVERS:
         raise SampleError(f"unknown solver {solver!r}; choose from {', '.join(SOLVERS)}")
     if num_steps < 2:
@@ -130,13 +161,16 @@ def sample(model, cond: dict, noise, cfg_scale: float = 3.0, solver: str = "dopr
     mc = _model_section(model)
     fn = _sampler(json.dumps(mc.to_dict(), sort_keys=True, default=list), solver, int(num_steps),
                   guided, float(atol), float(rtol))
-    x, info = fn(model.params, _cond_arrays(cond), jnp.asarray(np.asarray(noise, np.float32)),
+    noise = np.asarray(noise, np.float32)
+    n = trimmed_slots(cond, noise.shape[1], slot_multiple if solver == "euler" else None)
+    x, info = fn(model.params, _cond_arrays(trim_cond(cond, n)), jnp.asarray(noise[:, :n]),
                  jnp.float32(cfg_scale))
-    x = np.asarray(x)
+    x = np.concatenate([np.asarray(x), noise[:, n:]], axis=1)
     if not return_info:
         return x
     info = {k: (v.item() if hasattr(v, "item") else v) for k, v in jax.device_get(info).items()}
     if info["failed"]:
         raise SampleError("dopri5 ran out of steps before t = 1")
     info["forwards"] = info["nfe"] * (2 if guided else 1)
+    info["slots"] = n
     return x, info
