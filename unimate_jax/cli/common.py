@@ -286,8 +286,8 @@ def check_official_args(args, *, frames: int | None = None) -> None:
 def load_official(args, skeletons=()):
     """(OfficialAnimator of --checkpoint, seconds of the imports, seconds of loading).
 
-    skeletons: (skeleton, fps[, label]) checked against the model's capacity, facing and
-    normalization before the text encoder loads."""
+    skeletons: (skeleton, fps[, label[, face]]) checked against the model's capacity, facing
+    (`face`, default --face) and normalization before the text encoder loads."""
     t0 = time.perf_counter()
     import jax  # noqa: F401
 
@@ -300,11 +300,11 @@ def load_official(args, skeletons=()):
     model = official.load(pathlib.Path(args.checkpoint).expanduser())
     face = face_pair(args)
     from unimate_jax.official.rig import OfficialRigError
-    for skeleton, fps, *label in skeletons:
+    for skeleton, fps, *extra in skeletons:
         try:
-            check_rig(model, skeleton, fps, args.normalization, face)
+            check_rig(model, skeleton, fps, args.normalization, extra[1] if len(extra) > 1 else face)
         except OfficialRigError as e:
-            raise CommandError(f"{label[0]}: {e}" if label else str(e)) from None
+            raise CommandError(f"{extra[0]}: {e}" if extra else str(e)) from None
     enable_compilation_cache(None, min_compile_time_s=0.2)
     _, _, width = model_limits(model)
     text = FlanT5.load(getattr(args, "text_encoder", None), width=width)

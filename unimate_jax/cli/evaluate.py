@@ -54,25 +54,15 @@ def converted_setup(args) -> tuple[dict, object]:
                 "text_encoder": str(resolve(args.text_encoder).resolve())}
 
     def load(split):
-        # The rigs whose names give no pair are checked with the sentinel once the model is
-        # loaded (`load_official` checks the others with `face` before the text encoder loads).
         from unimate_jax.eval.generate import split_rigs
         from unimate_jax.official.animator import AUTO_FACE
-        from unimate_jax.official.animator import check_rig
-        from unimate_jax.official.rig import OfficialRigError
 
-        rigs = split_rigs(split, face)
-        own = [(skel, fps, rig.name) for rig, skel, fps, f in rigs if f == face]
-        sentinel = [(skel, fps, rig.name) for rig, skel, fps, f in rigs if f != face]
-        animator = common.load_official(args, own)[0]
-        for skel, fps, name in sentinel:
-            try:
-                check_rig(animator.model, skel, fps, args.normalization, "none")
-            except OfficialRigError as e:
-                raise EvaluateError(f"{name}: {e}") from None
+        rigs = split_rigs(split, face)   # each rig's face: its own pair or the sentinel
+        sentinel = [rig.name for rig, _, _, f in rigs if f != face]
         if sentinel:
-            print(f"facing: no facing pair in the joint names of {', '.join(n for _, _, n in sentinel)}: "
+            print(f"facing: no facing pair in the joint names of {', '.join(sentinel)}: "
                   "generated without facing alignment (the official sentinel)")
+        animator = common.load_official(args, [(skel, fps, rig.name, f) for rig, skel, fps, f in rigs])[0]
         if face is None:
             animator.face = AUTO_FACE
         return animator
