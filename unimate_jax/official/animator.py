@@ -121,7 +121,7 @@ class OfficialAnimator:
         self.foot_lock = bool(foot_lock)
         self.last_foot_lock: list = []      # one `post.FootLockReport` per clip (foot_lock on)
         self.timings: dict = {}             # seconds of the last call, by stage
-        self._reset()
+        self.reset()
 
     # -------------------------------------------------------------- what sample_pairs uses
     def check_frames(self, frames) -> int:
@@ -169,7 +169,7 @@ class OfficialAnimator:
 
         Noise: standard normal (slots, 12, 60) from numpy's generator seeded (seed, sample).
         Known values (keyframes, editing) are refused: see `check_request`."""
-        self._reset()
+        self.reset()
         out = []
         for start in range(0, len(requests), batch_size):
             part = list(requests[start:start + batch_size])
@@ -243,7 +243,8 @@ class OfficialAnimator:
         self.timings["foot_lock"] = self.timings.get("foot_lock", 0.0) + report.seconds
         return clip
 
-    def _reset(self) -> None:
+    def reset(self) -> None:
+        """Starts a call: its `timings` and `last_foot_lock` empty."""
         self.timings = {"text": 0.0, "sample": 0.0, "decode": 0.0, "compile": 0.0}
         self.last_foot_lock = []
 
@@ -306,7 +307,7 @@ class OfficialAnimator:
         if isinstance(prompts, str):
             prompts = [prompts]
         reqs = [Request(prepared, p, seed, k, WINDOW) for p in prompts for k in range(samples)]
-        self._reset()
+        self.reset()
         x = self.sample_features(reqs, known, mask, steps=steps, cfg=cfg)
         return self.finish([prepared] * len(reqs), x, [r.prompt for r in reqs],
                            [self.hold(prepared, mask)] * len(reqs))

@@ -91,7 +91,7 @@ def long_clips(animator, prepared, chains, starts, names, *, blend: int, seed: i
     chains: (prompts, sample) per clip, one prompt per window (len(starts)); all clips run
     each window in one sampler call. names: one per clip. blend: generated frames eased after
     each seam."""
-    animator._reset()
+    animator.reset()
     clips, _ = long_features(animator, prepared, chains, starts, seed=seed, steps=steps, cfg=cfg)
     seams = [a + WINDOW for a in starts[:-1]]
     out = []
