@@ -283,7 +283,9 @@ def test_inbetween_and_edit_hold_the_known_values(workspace, tmp_path, capsys):
 
     out = tmp_path / "edit.bvh"
     assert cli.main(["edit", "--asset", rig, "--motion", str(motion), "--joints", "RightFoot",
-                     "--start", "3", "--prompt", "wave", "--out", str(out), *common]) == 0
+                     "--start", "3", "--prompt", "wave", "--out", str(out), "--foot-lock",
+                     *common]) == 0
+    assert "foot lock edit.bvh" in capsys.readouterr().out
     got = io.load(out).animations[0]
     # RightFoot's slot carries RightUpLeg's rotation (resampled); Spine's and LeftUpLeg's come
     # from held slots (Head, LeftFoot) on every frame.
@@ -321,7 +323,7 @@ def test_dopri5_solver_runs_the_official_adaptive_sampler(workspace, tmp_path):
 
 def test_unrealign_inverts_the_official_realignment():
     from unimate_jax import rotations as rot
-    from unimate_jax.official.expansion import unrealign
+    from unimate_jax.applications.converted import unrealign
     from unimate_jax.official.representation import realign
 
     rng = np.random.default_rng(0)
@@ -340,7 +342,7 @@ def test_chain_and_long_clips_continue_the_clip_so_far(workspace, tmp_path, caps
     from unimate_jax import official
     from unimate_jax import rotations as rot
     from unimate_jax.official.animator import OfficialAnimator
-    from unimate_jax.official.expansion import long_features
+    from unimate_jax.applications.converted import long_features
     from unimate_jax.official.text import FlanT5
 
     model = official.load(workspace["models"]["mixamo_f60"])

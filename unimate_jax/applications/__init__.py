@@ -17,7 +17,8 @@
     per_rig = apps.transfer(animator, ["a.glb", "b.bvh"], apps.caption_of("src.bvh"))
 
 How held poses are re-expressed in each clip's canonical frame: `applications.frames`; how long
-clips are split into windows and joined: `applications.windows`.
+clips are split into windows and joined: `applications.windows` (with a converted released
+model: `applications.converted`, in the release's feature space).
 Joint groups for editing: `unimate_jax.joint_groups`. Command line: `unimate inbetween`,
 `unimate edit`, `unimate transfer`, and `unimate animate --keyframes-from/--at` and `--chain`
 (`unimate_jax.cli.applications`).

@@ -103,7 +103,7 @@ def main(argv=None) -> int:
 
 def animate_converted(args, src, paths, previews) -> int:
     """`unimate animate` with a converted released model (`official.animator`; long clips and
-    --chain in 60-frame windows, `official.expansion`)."""
+    --chain in 60-frame windows, `applications.converted`)."""
     if args.single_window:
         raise common.CommandError("--single-window is not supported for converted models (they "
                                   "generate 60-frame windows; longer clips chain them)")
@@ -156,17 +156,17 @@ def animate_converted(args, src, paths, previews) -> int:
         print(f"keyframes: frames {list(at)} of {args.keyframes_from} held")
     elif long:
         from unimate_jax.applications.windows import describe_windows, window_starts
-        from unimate_jax.official import expansion
+        from unimate_jax.applications import converted
 
-        k, m = expansion.check_overlap(args.overlap, args.blend)
+        k, m = converted.check_overlap(args.overlap, args.blend)
         if args.chain:
             starts = [i * (60 - k) for i in range(len(args.prompt))]
-            clips = expansion.chain(animator, prepared, args.prompt, overlap=k, blend=m,
+            clips = converted.chain(animator, prepared, args.prompt, overlap=k, blend=m,
                                     seed=args.seed, samples=args.samples, steps=args.steps,
                                     cfg=args.cfg)
         else:
             starts = window_starts(frames, 60, k)
-            clips = expansion.animate_long(animator, prepared, args.prompt, frames, overlap=k,
+            clips = converted.animate_long(animator, prepared, args.prompt, frames, overlap=k,
                                            blend=m, seed=args.seed, samples=args.samples,
                                            steps=args.steps, cfg=args.cfg)
         print(describe_windows(clips[0].num_frames, 60, starts, m)
@@ -178,9 +178,7 @@ def animate_converted(args, src, paths, previews) -> int:
         if frames < 60:   # the released models generate 60 frames: the clip's first `frames`
             clips = [c.replace(rotations=c.rotations[:frames],
                                root_positions=c.root_positions[:frames]) for c in clips]
-    for key in ("text", "sample", "decode", "foot_lock"):
-        if key in animator.timings:
-            timings[key.replace("_", " ")] = animator.timings[key]
+    common.official_times(animator, timings)
     common.print_foot_lock(animator.last_foot_lock, [p.name for p in paths])
     t1 = time.perf_counter()
     for clip, path in zip(clips, paths):

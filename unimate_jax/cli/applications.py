@@ -22,8 +22,8 @@ from unimate_jax import applications as apps
 from unimate_jax import io, joint_groups
 from unimate_jax.cli.common import (CommandError, check_input, check_official_args, check_output,
                                     check_preview, common_args, is_converted, load_animator,
-                                    load_official, output_paths, positive, print_foot_lock,
-                                    print_times, sampling_times)
+                                    load_official, official_times, output_paths, positive,
+                                    print_foot_lock, print_times, sampling_times)
 from unimate_jax.motion import resample
 from unimate_jax.preview import render_preview
 
@@ -473,8 +473,7 @@ def transfer_main(argv=None) -> int:
                 for k in range(args.samples)]
         clips = animator.generate(reqs, steps=args.steps, cfg=args.cfg, batch_size=len(reqs))
         per_rig = [clips[i * args.samples:(i + 1) * args.samples] for i in range(len(rigs))]
-        for key in ("text", "sample", "decode"):
-            timings[key] = animator.timings.get(key, 0.0)
+        official_times(animator, timings)
     else:
         per_rig = apps.transfer(animator, rigs, prompt, frames=frames, seed=args.seed,
                                 samples=args.samples, steps=args.steps, cfg=args.cfg)
@@ -566,8 +565,8 @@ def _held_converted(args, prompts, paths, previews, mode: str, at=None) -> int:
     timings["rig"] = time.perf_counter() - t1
     clips = animator.generate_held(prepared, prompts, known, mask, seed=args.seed,
                                    samples=args.samples, steps=args.steps, cfg=args.cfg)
-    for key in ("text", "sample", "decode"):
-        timings[key] = animator.timings.get(key, 0.0)
+    official_times(animator, timings)
+    print_foot_lock(animator.last_foot_lock, [p.name for p in paths])
     titles = [pr for pr in prompts for _ in range(args.samples)]
     _write(paths, clips, asset, source_file, previews, titles, timings, t0, args.replace_animations)
     return 0

@@ -283,6 +283,13 @@ def check_official_args(args, *, frames: int | None = None) -> None:
     resolve(getattr(args, "text_encoder", None))   # names what is missing before any work
 
 
+def official_times(animator, timings: dict) -> None:
+    """The converted model's stage seconds (text, sample, decode, foot lock) into `timings`."""
+    for key in ("text", "sample", "decode", "foot_lock"):
+        if key in animator.timings:
+            timings[key.replace("_", " ")] = animator.timings[key]
+
+
 def load_official(args, skeletons=()):
     """(OfficialAnimator of --checkpoint, seconds of the imports, seconds of loading).
 
