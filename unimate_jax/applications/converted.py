@@ -132,6 +132,11 @@ def check_overlap(overlap, blend) -> tuple[int, int]:
     return k, m
 
 
+def chain_starts(segments: int, overlap: int) -> list[int]:
+    """First frame of each `--chain` segment: 60 - overlap frames after the one before."""
+    return [i * (WINDOW - int(overlap)) for i in range(segments)]
+
+
 def chain(animator, prepared, prompts, *, overlap=None, blend=None, seed: int = 0,
           samples: int = 1, steps=None, cfg=None) -> list:
     """Motion expansion: one clip per sample of 60 + (n - 1)(60 - overlap) frames, window i
@@ -140,7 +145,7 @@ def chain(animator, prepared, prompts, *, overlap=None, blend=None, seed: int = 
     if not prompts:
         raise OfficialAnimateError("no prompt given: a chain needs at least one prompt")
     k, m = check_overlap(overlap, blend)
-    starts = [i * (WINDOW - k) for i in range(len(prompts))]
+    starts = chain_starts(len(prompts), k)
     name = " -> ".join(p.strip() for p in prompts)[:64]
     return long_clips(animator, prepared, [(prompts, s) for s in range(samples)], starts,
                       [name] * samples, blend=m, seed=seed, steps=steps, cfg=cfg)

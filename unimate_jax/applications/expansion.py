@@ -27,8 +27,8 @@ from unimate_jax import kinematics
 from unimate_jax import rotations as rot
 from unimate_jax.animation import Animation
 from unimate_jax.applications.frames import ApplicationError, clip_frame, known_features
-from unimate_jax.post import FootLockReport
 from unimate_jax.applications.keyframes import _rig
+from unimate_jax.post import FootLockReport
 
 
 def default_overlap(frames: int) -> int:

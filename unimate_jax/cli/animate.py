@@ -155,12 +155,12 @@ def animate_converted(args, src, paths, previews) -> int:
                                        cfg=args.cfg)
         print(f"keyframes: frames {list(at)} of {args.keyframes_from} held")
     elif long:
-        from unimate_jax.applications.windows import describe_windows, window_starts
         from unimate_jax.applications import converted
+        from unimate_jax.applications.windows import describe_windows, window_starts
 
         k, m = converted.check_overlap(args.overlap, args.blend)
         if args.chain:
-            starts = [i * (60 - k) for i in range(len(args.prompt))]
+            starts = converted.chain_starts(len(args.prompt), k)
             clips = converted.chain(animator, prepared, args.prompt, overlap=k, blend=m,
                                     seed=args.seed, samples=args.samples, steps=args.steps,
                                     cfg=args.cfg)

@@ -5,13 +5,15 @@
     rig = animator.prepare(asset)                  # canonical rig + joint-axis conditioning
     clips = animator.animate(rig, prompts, seed=0, samples=1)   # -> [Animation] on the asset
 
-Path: rig -> `official.condition`'s entries (joint names embedded once per rig) -> one batched
-`official.sample` per chunk (every rig of a model is padded to its slot count, so one compiled
-sampler serves them all) -> `official.to_animation` in the asset's frame, units and joint order
--> with `foot_lock`, `post.lock_and_measure` (the asset's frame is y up, as the official
+Path: rig -> `official.condition`'s entries (joint names embedded once per rig, padded to the
+model's slots) -> one batched `official.sample` per chunk (the Euler samplers integrate the
+slots up to the chunk's largest rig rounded up to 8, the rig's `bucket`: rigs of one bucket
+share a compiled sampler) -> `official.to_animation` in the asset's frame, units and joint
+order -> with `foot_lock`, `post.lock_and_measure` (the asset's frame is y up, as the official
 pipeline takes every asset). `precision="bfloat16"` runs the denoiser's compute in bfloat16
-(the model config's `dtype`; params stay float32). The released models generate 60 feature frames at the rig's model rate (30 fps for 30/60/120 fps
-sources); the flow starts from seeded Gaussian noise in (slots, 12, 60).
+(the model config's `dtype`; params stay float32). The released models generate 60 feature
+frames at the rig's model rate (30 fps for 30/60/120 fps sources); the flow starts from seeded
+Gaussian noise in (slots, 12, 60).
 
 The duck-typed part of `inference.Animator` that `inference.batch.sample_pairs` uses is kept:
 `check_frames`, `prepare` (a rig with `.bucket`), `generate(requests, ...)`, `last_foot_lock`.
@@ -119,8 +121,6 @@ class OfficialAnimator:
         mc = model.config.model
         self.cross_attention = mc.get("text_conditioning", "") == "cross_attention"
         self.foot_lock = bool(foot_lock)
-        self.last_foot_lock: list = []      # one `post.FootLockReport` per clip (foot_lock on)
-        self.timings: dict = {}             # seconds of the last call, by stage
         self.reset()
 
     # -------------------------------------------------------------- what sample_pairs uses
@@ -220,15 +220,14 @@ class OfficialAnimator:
         `PreparedRig`, foot locked with `foot_lock` (`post.lock_and_measure` in the asset's
         frame, y up as the official pipeline takes it; `holds`: optional (T, J) bool per clip,
         held entries it must not move)."""
-        t0, locked = time.perf_counter(), self.timings.get("foot_lock", 0.0)
         out = []
         for k, (prepared, x, name) in enumerate(zip(rigs, feats, names)):
+            t0 = time.perf_counter()
             clip = to_animation(prepared.rig, x, name=name or "unimate")
+            self.timings["decode"] = self.timings.get("decode", 0.0) + time.perf_counter() - t0
             if self.foot_lock:
                 clip = self.lock(prepared, clip, None if holds is None else holds[k])
             out.append(clip)
-        self.timings["decode"] = self.timings.get("decode", 0.0) + (
-            time.perf_counter() - t0 - (self.timings.get("foot_lock", 0.0) - locked))
         return out
 
     def lock(self, prepared: PreparedRig, clip, hold=None):
@@ -244,7 +243,8 @@ class OfficialAnimator:
         return clip
 
     def reset(self) -> None:
-        """Starts a call: its `timings` and `last_foot_lock` empty."""
+        """Starts a call: its `timings` (seconds by stage) and `last_foot_lock` (one
+        `post.FootLockReport` per clip, with foot_lock on) empty."""
         self.timings = {"text": 0.0, "sample": 0.0, "decode": 0.0, "compile": 0.0}
         self.last_foot_lock = []
 

@@ -9,8 +9,9 @@ batches differ from `train.loop`:
   features decoded back to an `Animation` on its canonical skeleton at the curation's 30 fps,
   its stored facing pair and captions); each clip conditioned with `official.condition` and cut
   into 60-frame windows with `official.encode` (the family's statistics), the text through the
-  run's text source (FLAN-T5 from `--text-encoder`, or "hashing" for tests); clips whose rig the
-  model cannot take (too many joints, no facing pair) are skipped with a count;
+  run's text source (FLAN-T5 from `--text-encoder`, or "hashing" for tests); a rig without a
+  facing pair takes the official sentinel (no facing alignment), clips whose rig the model
+  cannot take (too few or too many joints) are skipped with a count;
 - loss: the official flow-matching objective (`loss_terms`): linear path x_t = t x1 + (1-t) x0,
   t ~ U[0, 1), velocity target x1 - x0, plus `lambda_geo` x geodesic distance of the 6-D
   rotations and `lambda_smooth` x squared frame differences of the velocity channels of the
@@ -142,7 +143,6 @@ MODEL_KEYS = ("tpos_first_frame", "tpos_first_frame_parents", "n_joints", "motio
 def make_loss_fn(model_cfg, weights: dict):
     """`loss_fn(params, batch, rng) -> (loss, terms)` for the train step: the batch mean of
     `loss_terms` with t ~ U[0, 1), x0 ~ N(0, I) and caption dropout p = cond_mask_prob."""
-
     lg, ls, p = (float(weights[k]) for k in ("lambda_geo", "lambda_smooth", "cond_mask_prob"))
 
     def loss_fn(params, batch, rng):
@@ -178,7 +178,6 @@ def to_state_dict(params, model_cfg) -> "OrderedDict[str, np.ndarray]":
     every official entry gets its flat index, then its tensor number, and each of our entries
     says where it came from. Every official entry must be reached (copies from their source).
     """
-
     shapes = state_dict_shapes(model_cfg)
     names = list(shapes)
     copies = _rope_copies(names, model_cfg)        # copy name -> shared source name
@@ -235,7 +234,6 @@ def load_init(path, config=None):
     section (or None) takes the file's model and keeps its own train/data/mesh sections; missing
     sections get their defaults.
     """
-
     model = load(path)
     meta = read_meta(path)
     if config is None or "model" not in config:
@@ -314,7 +312,8 @@ class _Source:
 
     name: str
     animation: Any = None
-    face: Any = None                # (right, left) raw joint names, or None for our facing rule
+    face: Any = None                # (right, left) raw joint names, "none" (the sentinel), or
+                                    # None for our facing rule
     texts: Sequence[str] = ()
     pair: tuple | None = None       # the stored (right, left, body_axis) the rig must face by
     skip: str | None = None
@@ -384,7 +383,6 @@ def load_clips(folder, model, text, normalization: str | None = None, stream=sys
     """Every clip under `folder` the model can take, conditioned: the animations of its motion
     files (captions from its captions.json), or, for a shard folder (`manifest.json`), its
     clips (`shard_clip`)."""
-
     normalization = check_normalization(model, normalization)
     folder = pathlib.Path(folder)
     if is_shard_folder(folder):
@@ -463,7 +461,6 @@ class Batches:
         return b
 
     def batch_at(self, step: int) -> dict:
-
         rng = np.random.default_rng([self.seed, int(step)])
         idx = rng.integers(len(self.clips), size=self.batch)
         u_start, u_cap = rng.random(self.batch), rng.random(self.batch)
@@ -531,7 +528,6 @@ def finetune(config, workdir, init_from, *, text=None, text_encoder=None,
     Resumes from the latest checkpoint in `workdir`; writes `official.json` (the release's
     config and statistics) beside `config.json` so that `export` can write a converted file.
     """
-
     if stream == "stdout":
         stream = sys.stdout
     model, meta, config = load_init(init_from, config)
@@ -635,7 +631,6 @@ def is_official_workdir(workdir) -> bool:
 
 def export(workdir, out, step: int | None = None) -> pathlib.Path:
     """The EMA params of a fine-tuning workdir as a converted model file (`official.load`s it)."""
-
     workdir = pathlib.Path(workdir)
     record = json.loads((workdir / OFFICIAL_FILE).read_text())
     run_cfg = json.loads((workdir / "config.json").read_text())
