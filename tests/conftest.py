@@ -1,8 +1,9 @@
 """Shared test fixtures: the real Truebones chicken clips and random-tree animations.
 
 Every cache the package reads (`$UNIMATE_CACHE`: text embeddings, the procedural zoo's shards;
-JAX's persistent compilation cache) goes to one temporary folder of the test session, set here
-before anything imports JAX, so the tests neither read nor fill the user's `~/.cache`.
+JAX's persistent compilation cache, shared by the run's xdist workers) goes to a temporary
+folder of the test session, set here before anything imports JAX, so the tests neither read nor
+fill the user's `~/.cache`.
 """
 from __future__ import annotations
 
@@ -16,7 +17,16 @@ import pytest
 
 _CACHE = Path(tempfile.mkdtemp(prefix="unimate-test-cache-"))
 os.environ["UNIMATE_CACHE"] = str(_CACHE)
-os.environ["JAX_COMPILATION_CACHE_DIR"] = str(_CACHE / "xla")
+# The xdist workers of one run share the controller's XLA cache (it makes the folder and hands it
+# down through the environment): a sampler or train step that test files in two workers both
+# compile is compiled once. The size cap switches on JAX's file lock around cache reads and
+# writes, without which a worker could read an entry that another is still writing.
+if os.environ.get("PYTEST_XDIST_WORKER") and os.environ.get("UNIMATE_TEST_XLA_CACHE"):
+    _XLA = os.environ["UNIMATE_TEST_XLA_CACHE"]
+else:
+    _XLA = os.environ["UNIMATE_TEST_XLA_CACHE"] = str(_CACHE / "xla")
+os.environ["JAX_COMPILATION_CACHE_DIR"] = _XLA
+os.environ["JAX_COMPILATION_CACHE_MAX_SIZE"] = str(16 << 30)
 # As `unimate animate` sets it: the tiny samplers compile in well under JAX's default 1 s floor.
 os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0.2"
 

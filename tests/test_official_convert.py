@@ -163,16 +163,19 @@ def test_convert_picks_highest_step_and_loads_without_torch_or_pickle(tmp_path):
     assert r.stdout.split() == ["uniml3d_f60_v2_full_cross_attn", "True"]
 
 
-def _refused(tmp_path, exp, match):
+def _refused(tmp_path, capsys, exp, match, *extra):
+    """`unimate convert` in this process (the success case below runs the real entry point)."""
+    from unimate_jax.cli import main
+
     out = tmp_path / "out.npz"
-    r = _cli("convert", exp, "--out", out)
-    assert r.returncode == 2, (r.stdout, r.stderr)
-    lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: ") and match in lines[0], r.stderr
+    assert main(["convert", str(exp), "--out", str(out), *extra]) == 2
+    err = capsys.readouterr().err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and match in lines[0], err
     assert not out.exists() and not list(tmp_path.glob(".out.npz.*"))
 
 
-def test_cli_refusals(tmp_path):
+def test_cli_refusals(tmp_path, capsys):
     exp, sd, ema = _build_exp(tmp_path / "a", "mixamo_f60", steps=(100,))
     r = _cli("convert", exp, "--out", tmp_path / "ok.npz")
     assert r.returncode == 0 and "family mixamo_f60" in r.stdout, r.stderr
@@ -180,22 +183,21 @@ def test_cli_refusals(tmp_path):
     ck = exp / "checkpoints" / "checkpoint_step_100.pt"
     data = ck.read_bytes()
     ck.write_bytes(data[: len(data) // 2])
-    _refused(tmp_path, exp, "truncated")
+    _refused(tmp_path, capsys, exp, "truncated")
     ck.write_bytes(data)
     # a state dict of another family
     other, _, _ = _build_exp(tmp_path / "b", "mixamo_f60", state_dict_family="uniml3d_f60_v2", steps=(100,))
-    _refused(tmp_path, other, "state dict")
+    _refused(tmp_path, capsys, other, "state dict")
     # stats with unknown keys
     bad, _, _ = _build_exp(tmp_path / "c", "mixamo_f60", steps=(100,), stats={
         "mixamo": dict({k: np.ones(12) for k in stats_mod.STAT_KEYS}, mean_extra=np.ones(12))})
-    _refused(tmp_path, bad, "unknown keys")
+    _refused(tmp_path, capsys, bad, "unknown keys")
     # a folder without config.json
     (exp / "config.json").rename(exp / "config.bak")
-    _refused(tmp_path, exp, "no config.json")
+    _refused(tmp_path, capsys, exp, "no config.json")
     (exp / "config.bak").rename(exp / "config.json")
     # a step that does not exist
-    r = _cli("convert", exp, "--out", tmp_path / "x.npz", "--step", "7")
-    assert r.returncode == 2 and "no checkpoint for step 7" in r.stderr
+    _refused(tmp_path, capsys, exp, "no checkpoint for step 7", "--step", "7")
 
 
 def test_converted_file_of_another_version_is_refused(tmp_path):

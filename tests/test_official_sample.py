@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from unimate_jax.dopri5 import dopri5, stats_to_dict
-from unimate_jax.official.sample import SampleError, sample, time_grid
+from unimate_jax.official.sample import (SampleError, default_slot_multiple, sample, time_grid,
+                                         trim_cond, trimmed_slots)
 
 DATA = pathlib.Path(__file__).parent / "data" / "official"
 FAMILIES = ("mixamo_f60", "uniml3d_f60_preview", "uniml3d_f60_v2", "uniml3d_f60_v2_full_cross_attn")
@@ -87,6 +88,19 @@ def _fixture(family, tmp_path):
     return model, z, cond, np.broadcast_to(valid, z["noise"].shape)
 
 
+def test_trimmed_slots_round_by_backend():
+    cond = {"n_joints": np.array([41, 17]), "graph_dist": np.zeros((2, 71, 71)),
+            "joint_depths": np.zeros((2, 71)), "caption_emb": np.zeros((2, 768))}
+    # CPU: the exact count (a compile costs seconds, a v2 clip minutes); else multiples of 8.
+    assert default_slot_multiple() == (1 if jax.default_backend() == "cpu" else 8)
+    assert trimmed_slots(cond, 71, 1) == 41 and trimmed_slots(cond, 71, 8) == 48
+    assert trimmed_slots(cond, 44, 8) == 44 and trimmed_slots(cond, 71, None) == 71
+    assert trimmed_slots(cond, 71) == trimmed_slots(cond, 71, default_slot_multiple())
+    cut = trim_cond(cond, 41)
+    assert cut["graph_dist"].shape == (2, 41, 41) and cut["joint_depths"].shape == (2, 41)
+    assert cut["caption_emb"].shape == (2, 768)          # no slot axis: untouched
+
+
 def _rel(got, want, valid):
     return np.abs(np.where(valid, got - want, 0)).max() / np.abs(np.where(valid, want, 0)).max()
 
@@ -94,7 +108,7 @@ def _rel(got, want, valid):
 @pytest.mark.parametrize("family", FAMILIES)
 def test_euler_matches_official(tmp_path, family):
     model, z, cond, valid = _fixture(family, tmp_path)
-    # Only the slots up to the batch's largest rig are integrated (slot_multiple=1: no rounding
+    # Only the slots up to the batch's largest rig are integrated (a multiple of 1: no rounding
     # up, so the fixtures' padded slots are really cut); the valid joints do not depend on the
     # others.
     got, info = sample(model, cond, z["noise"], cfg_scale=3.0, solver="euler", return_info=True,

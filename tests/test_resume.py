@@ -13,8 +13,9 @@ import pytest
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 TINY = str(ROOT / "configs" / "tiny.py")
 STEPS, EVERY = 40, 5
-SETS = ["data.zoo_families=('biped','snake','crab','fish')", "data.zoo_clips_per_family=2",
-        "model.joint_buckets=(64,)", "train.batch_size=8", "train.log_every=1",
+# Families of at most 32 joints: one small joint bucket keeps each step cheap.
+SETS = ["data.zoo_families=('biped','snake','quadruped','fish')", "data.zoo_clips_per_family=2",
+        "model.joint_buckets=(32,)", "train.batch_size=8", "train.log_every=1",
         f"train.checkpoint_every={EVERY}", "train.max_to_keep=20"]
 
 
@@ -185,7 +186,9 @@ def test_a_hashing_encoder_run_exports_and_animates(cache, tmp_path, capsys, mon
     from unimate_jax import cli, io
 
     work, model = tmp_path / "hashing", tmp_path / "hashing.npz"
-    p = subprocess.run(_train_cmd(work, steps=2, extra=["data.text_encoder='hashing'"]), cwd=tmp_path,
+    # The 64 bucket holds the 41-joint chicken (training itself only uses the 32 one).
+    extra = ["data.text_encoder='hashing'", "model.joint_buckets=(32, 64)"]
+    p = subprocess.run(_train_cmd(work, steps=2, extra=extra), cwd=tmp_path,
                        env=_env(cache), capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, p.stderr[-3000:]
     monkeypatch.setenv("UNIMATE_CACHE", str(cache))

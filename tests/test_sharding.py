@@ -64,9 +64,10 @@ def test_logical_rules_give_fsdp_and_tensor_param_specs():
 
 
 # ----------------------------------------------------------------------------- multi-device runs
-# Small data (4 zoo families x 2 clips) and one joint bucket keep each run at one compile.
-SETS = ["data.zoo_families=('biped','snake','crab','fish')", "data.zoo_clips_per_family=2",
-        "model.joint_buckets=(64,)", "model.num_blocks=1", "train.batch_size=8", "train.log_every=1"]
+# Small data (4 zoo families of at most 32 joints x 2 clips) and one joint bucket keep each run
+# at one compile.
+SETS = ["data.zoo_families=('biped','snake','quadruped','fish')", "data.zoo_clips_per_family=2",
+        "model.joint_buckets=(32,)", "model.num_blocks=1", "train.batch_size=8", "train.log_every=1"]
 
 EIGHT_DEVICES = r'''
 import json, sys, pathlib, time

@@ -69,7 +69,9 @@ class TADiT(nn.Module):
             per_joint = per_joint + dense(d, (None, "embed"), name="E_name", dtype=dt)(skel.name_emb.astype(dt))
         motion = MLP(d, dtype=dt, name="mlp_motion")(x_tau.astype(dt))
         if option(cfg, "root_embedders"):
-            motion = jnp.where(root_rows[:, None], MLP(d, dtype=dt, name="mlp_root_motion")(x_tau.astype(dt)),
+            # Only the root rows: (B, T, 12), not every token (one root per skeleton).
+            x_root = root_rows_of(x_tau.astype(dt), root_mask)
+            motion = jnp.where(root_rows[:, None], MLP(d, dtype=dt, name="mlp_root_motion")(x_root)[:, :, None],
                                motion)
         motion = motion + per_joint[:, None]
         skel_row = skel_tokens + per_joint if option(cfg, "embed_skeleton_row") else skel_tokens
@@ -129,22 +131,24 @@ class TADiT(nn.Module):
         cfg = self.config
         d = cfg.d_model
         hn = RMSNorm(name="head_norm")(z)
-        root_tok = jnp.einsum("bfjd,bj->bfd", hn, root_mask.astype(hn.dtype))[:, :, None]
+        root_tok = root_rows_of(hn, root_mask)[:, :, None]
         nonroot = joint_mask & ~root_mask
         ca = MultiHeadAttention(cfg.num_heads, d, impl=cfg.attention_impl, dtype=dt, zero_out=True,
                                 name="root_cross_attn")(
             root_tok, hn, mask=nonroot[:, None, None, None, :], return_attention=return_attention)
         # A one-joint skeleton has no non-root keys: skip the update instead of attending to padding.
-        has_nonroot = jnp.any(nonroot, axis=-1)[:, None, None, None]
-        z = z + jnp.where(root_mask[:, None, :, None] & has_nonroot, ca, 0).astype(z.dtype)
+        has_nonroot = jnp.any(nonroot, axis=-1)[:, None, None]
+        # The update touches only the root rows, so the root decoder runs on those alone (B, T, d)
+        # and the joint decoder on z as it was.
+        z_root = root_rows_of(z, root_mask) + jnp.where(has_nonroot, ca[:, :, 0], 0).astype(z.dtype)
 
-        def decoder(name):
+        def decoder(name, x):
             shift, scale = AdaLNModulation(d, 2, dt, name=f"{name}_adaln")(c)
-            x = modulate(RMSNorm(use_scale=False, name=f"{name}_norm")(z), shift, scale)
+            x = modulate(RMSNorm(use_scale=False, name=f"{name}_norm")(x), shift, scale)
             return MLP(cfg.feature_dim, hidden=d, dtype=dt, in_axis="embed", zero_out=True,
                        name=f"{name}_decoder")(x)
 
-        return jnp.where(root_mask[:, None, :, None], decoder("root"), decoder("joint"))
+        return jnp.where(root_mask[:, None, :, None], decoder("root", z_root)[:, :, None], decoder("joint", z))
 
     def _shared_head(self, z, c, root_mask, joint_mask, dt):
         """Released head: one modulation of RMSNorm(z) for every token, then the root row adds a
@@ -154,15 +158,22 @@ class TADiT(nn.Module):
         d = cfg.d_model
         shift, scale = AdaLNModulation(d, 2, dt, act=option(cfg, "adaln_act"), name="head_adaln")(c)
         h = modulate(RMSNorm(name="head_norm")(z), shift, scale)
-        root_tok = jnp.einsum("bfjd,bj->bfd", h, root_mask.astype(h.dtype))[:, :, None]
+        root_tok = root_rows_of(h, root_mask)[:, :, None]
         nonroot = joint_mask & ~root_mask
         ca = MultiHeadAttention(4, d, impl=cfg.attention_impl, dtype=dt, zero_out=True, qk_norm=False,
                                 name="root_cross_attn")(
             RMSNorm(name="root_norm_q")(root_tok), RMSNorm(name="root_norm_kv")(h),
             mask=nonroot[:, None, None, None, :], x_v=h)
-        h = h + jnp.where(root_mask[:, None, :, None], ca, 0).astype(h.dtype)
+        # The cross-attention updates only the root rows: the root MLP runs on those (B, T, d).
+        h_root = (root_tok + ca.astype(h.dtype))[:, :, 0]
         mlp = lambda name: MLP(cfg.feature_dim, hidden=d, dtype=dt, in_axis="embed", zero_out=True, name=name)
-        return jnp.where(root_mask[:, None, :, None], mlp("root_decoder")(h), mlp("joint_decoder")(h))
+        return jnp.where(root_mask[:, None, :, None], mlp("root_decoder")(h_root)[:, :, None],
+                         mlp("joint_decoder")(h))
+
+
+def root_rows_of(x, root_mask):
+    """The root joint's rows of x (B, T, J, ...) -> (B, T, ...); root_mask (B, J) has one root."""
+    return jnp.einsum("btj...,bj->bt...", x, root_mask.astype(x.dtype))
 
 
 def example_inputs(model_config, batch: int = 1, frames: int | None = None,

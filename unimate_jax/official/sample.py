@@ -14,10 +14,10 @@ Semantics of the official `Sampler.sample_ode` + `ClassifierFreeSampleModel`:
 Padded joint slots: the denoiser masks them out of every attention and pooling, so the valid
 joints' outputs do not depend on them (measured on every family's fixture: 1.7e-6 relative at
 most, float32 rounding). The Euler paths therefore integrate only the first `trimmed_slots`
-slots (the batch's largest joint count rounded up to `slot_multiple`, 8), which on a 41-joint rig
-in the 71 slots of the v2 families is 48/71 of the work; the padded slots of the result hold
-their initial noise. dopri5 integrates every slot, as officially: its error norm, and so its
-steps, include the padded entries. Padded frames are integrated like the rest (as officially).
+slots: the batch's largest joint count, rounded up to a multiple of `default_slot_multiple()`
+(41 of the 71 slots of the v2 families on a 41-joint rig, 48 on an accelerator); the padded
+slots of the result hold their initial noise. dopri5 integrates every slot, as officially: its
+error norm, and so its steps, include the padded entries. Padded frames are integrated like the rest (as officially).
 """
 from __future__ import annotations
 
@@ -102,12 +102,23 @@ def _sampler(cfg_json: str, solver: str, num_steps: int, guided: bool, atol: flo
 # Conditioning entries with joint-slot axes (after the batch axis): how to trim them.
 _SLOT_AXES = {"tpos_first_frame": 1, "tpos_first_frame_parents": 1, "joint_depths": 1,
               "spectral_feats": 1, "joint_names_emb": 1, "joint_relations": 2, "graph_dist": 2}
-SLOT_MULTIPLE = 8
 
 
-def trimmed_slots(cond: dict, slots: int, multiple: int | None = SLOT_MULTIPLE) -> int:
-    """The slots an Euler sample integrates: max n_joints rounded up to `multiple`, at most
-    `slots` (`multiple` None: all of them)."""
+def default_slot_multiple() -> int:
+    """The rounding of the integrated slots, a trade of compiles against padded work: every
+    distinct count compiles the sampler again. On CPU a v2 clip takes minutes and its compile
+    seconds, so the count is exact (1); on an accelerator a clip takes seconds, so counts share
+    multiples of 8."""
+    import jax
+
+    return 1 if jax.default_backend() == "cpu" else 8
+
+
+def trimmed_slots(cond: dict, slots: int, multiple: int | None | str = "auto") -> int:
+    """The slots an Euler sample integrates: max n_joints rounded up to `multiple` ("auto":
+    `default_slot_multiple()`), at most `slots` (`multiple` None: all of them)."""
+    if multiple == "auto":
+        multiple = default_slot_multiple()
     if not multiple:
         return int(slots)
     n = int(np.max(np.asarray(cond["n_joints"])))
@@ -143,14 +154,15 @@ def _cond_arrays(cond: dict) -> dict:
 
 def sample(model, cond: dict, noise, cfg_scale: float = 3.0, solver: str = "dopri5",
            num_steps: int = 50, *, atol: float = ATOL, rtol: float = RTOL,
-           return_info: bool = False, slot_multiple: int | None = SLOT_MULTIPLE):
+           return_info: bool = False, slot_multiple: int | None | str = "auto"):
     """The official sampler's output (B, J, 12, T) (normalised features) from `noise`.
 
     model: an `OfficialModel`; cond: official names -> arrays (extra keys ignored); noise
     (B, J, 12, T). With `return_info`, also a dict: `nfe` (velocity evaluations),
     `forwards` (denoiser batch rows / B: 2 per evaluation with CFG), `accepted`, `rejected`,
-    `t_end` (end of the last step), `slots` (the slots integrated). slot_multiple: Euler
-    integrates `trimmed_slots` (module docstring; None: every slot)."""
+    `t_end` (end of the last step), `slots` (the slots integrated). slot_multiple: the Euler
+    paths integrate `trimmed_slots(cond, J, slot_multiple)` (module docstring; None: every
+    slot)."""
     if solver not in SOLVERS:
         raise SampleError(f"unknown solver {solver!r}; choose from {', '.join(SOLVERS)}")
     if num_steps < 2:
