@@ -14,9 +14,10 @@ it runs) and ours (float32 and bfloat16):
   - the forward at batch 2;
   - one 50-step Euler clip (batch 1 with CFG: 49 guided velocity evaluations; `--quick` times
     `--quick-steps` steps and scales to 49, said in the output); ours integrates only the slots
-    up to the rig's joint count (`official.sample.default_slot_multiple`: exact on CPU, 41 of 71 here;
-    the valid joints do not depend on the padded ones), the official every slot; the forward
-    rows run every slot on both sides; `compile_seconds`, what compiling our sampler took;
+    up to the rig's joint count (`official.sample.default_slot_multiple`: exact on CPU, 41 of
+    71 here; the valid joints do not depend on the padded ones), the official every slot; the
+    forward rows run every slot on both sides; `compile_seconds`, what compiling our sampler
+    took;
   - per Euler row, `step_over_forward_b2`: seconds per guided evaluation over the same side's
     batch-2 forward (about 1: a guided step is that forward plus elementwise work);
   - one dopri5 clip at the official tolerances (atol 1e-6, rtol 1e-3) with its number of
@@ -194,8 +195,9 @@ def run(args) -> dict:
         sample(euler_steps + 1)                                                     # compile
         first = time.perf_counter() - t0
         (_, info), s, r = timed(lambda: sample(euler_steps + 1), dtype)
-        # Euler integrates the slots up to the rig's joints (official.sample.default_slot_multiple);
-        # compile_seconds: the first call's time over the timed one's, what a new slot count costs.
+        # Euler integrates the slots up to the rig's joints (official.sample's
+        # default_slot_multiple); compile_seconds: the first call's time over the timed one's,
+        # what a new slot count costs.
         record(f"{tag}.euler_clip", s * scale, r, steps_timed=euler_steps,
                seconds_per_evaluation=s / euler_steps, slots=info["slots"],
                compile_seconds=first - s)

@@ -8,10 +8,10 @@
 Path: rig -> `official.condition`'s entries (joint names embedded once per rig, padded to the
 model's slots) -> one batched `official.sample` per chunk (the Euler samplers integrate the
 slots up to the chunk's largest rig, exactly on CPU and rounded up to 8 on accelerators,
-`official.sample.default_slot_multiple`: the rig's `bucket`; rigs of one bucket share a compiled
-sampler) -> `official.to_animation` in the asset's frame, units and joint
-order -> with `foot_lock`, `post.lock_and_measure` (the asset's frame is y up, as the official
-pipeline takes every asset). `precision="bfloat16"` runs the denoiser's compute in bfloat16
+`official.sample.default_slot_multiple`: the rig's `bucket`; rigs of one bucket share a
+compiled sampler) -> `official.to_animation` in the asset's frame, units and joint order ->
+with `foot_lock`, `post.lock_and_measure` (the asset's frame is y up, as the official pipeline
+takes every asset). `precision="bfloat16"` runs the denoiser's compute in bfloat16
 (the model config's `dtype`; params stay float32). The released models generate 60 feature
 frames at the rig's model rate (30 fps for 30/60/120 fps sources); the flow starts from seeded
 Gaussian noise in (slots, 12, 60).
@@ -154,7 +154,8 @@ class OfficialAnimator:
         cond = {k: v for k, v in rig_conditioning(rig, self.slots, names).items() if k in COND_KEYS}
         self.timings["rig_text"] = time.perf_counter() - t0
         # The Euler samplers integrate the slots up to the chunk's largest rig (rounded as
-        # `official.sample.default_slot_multiple` says): rigs of one bucket share a compiled sampler.
+        # `official.sample.default_slot_multiple` says): rigs of one bucket share a compiled
+        # sampler.
         from unimate_jax.official.sample import trimmed_slots
 
         bucket = trimmed_slots({"n_joints": [rig.num_joints]}, self.slots)

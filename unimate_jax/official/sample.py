@@ -17,7 +17,8 @@ most, float32 rounding). The Euler paths therefore integrate only the first `tri
 slots: the batch's largest joint count, rounded up to a multiple of `default_slot_multiple()`
 (41 of the 71 slots of the v2 families on a 41-joint rig, 48 on an accelerator); the padded
 slots of the result hold their initial noise. dopri5 integrates every slot, as officially: its
-error norm, and so its steps, include the padded entries. Padded frames are integrated like the rest (as officially).
+error norm, and so its steps, include the padded entries. Padded frames are integrated like the
+rest (as officially).
 """
 from __future__ import annotations
 
