@@ -14,7 +14,7 @@ it runs) and ours (float32 and bfloat16):
   - the forward at batch 2;
   - one 50-step Euler clip (batch 1 with CFG: 49 guided velocity evaluations; `--quick` times
     `--quick-steps` steps and scales to 49, said in the output); ours integrates only the slots
-    up to the rig's joint count (`official.sample.default_slot_multiple`: exact on CPU, 41 of
+    up to the rig's joint count (`solver.default_slot_multiple`: exact on CPU, 41 of
     71 here; the valid joints do not depend on the padded ones), the official every slot; the
     forward rows run every slot on both sides; `compile_seconds`, what compiling our sampler
     took;

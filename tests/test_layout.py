@@ -17,7 +17,7 @@ LAYERS = {
     # 1: formats and text sources
     "io": 1, "text": 1,
     # 2: data, the model, the flow and the solvers
-    "data": 2, "model": 2, "flow": 2, "sampling": 2, "dopri5": 2,
+    "data": 2, "model": 2, "flow": 2, "sampling": 2, "solver": 2,
     # 3: pure metrics (numpy/scipy), then 4: post-processing built on them
     "metrics": 3,
     "post": 4,

@@ -1,5 +1,5 @@
-"""The official sampler on converted models: our Dopri5 against torchdiffeq, Euler / CFG / dopri5
-parity on the official fixtures."""
+"""The official sampler on converted models: Euler / CFG / dopri5 / replacement parity on the
+official fixtures (the solvers themselves: tests/test_solver.py)."""
 from __future__ import annotations
 
 import pathlib
@@ -9,62 +9,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from unimate_jax.dopri5 import dopri5, stats_to_dict
-from unimate_jax.official.sample import (SampleError, default_slot_multiple, sample, time_grid,
-                                         trim_cond, trimmed_slots)
+from unimate_jax.official.sample import SampleError, sample, trim_cond, trimmed_slots
+from unimate_jax.solver import default_slot_multiple
 
 DATA = pathlib.Path(__file__).parent / "data" / "official"
 FAMILIES = ("mixamo_f60", "uniml3d_f60_preview", "uniml3d_f60_v2", "uniml3d_f60_v2_full_cross_attn")
-
-# Vector fields written with + - * only, so torch and XLA evaluate them identically up to the
-# fused multiply-adds XLA may use.
-FIELDS = {
-    "cubic": lambda t, y: -(y * (t + 1.0)) * 0.7 + 0.5 * t * t - 0.1 * (y * y * y),
-    "fast": lambda t, y: -4.0 * y * (1.0 + 2.0 * t) + 6.0 * t * t * (1.0 - 0.1 * y * y),
-}
-
-
-@pytest.mark.parametrize("field", sorted(FIELDS))
-@pytest.mark.parametrize("atol,rtol", [(1e-6, 1e-3), (1e-8, 1e-6)])
-def test_dopri5_steps_as_torchdiffeq(field, atol, rtol):
-    torch = pytest.importorskip("torch")
-    torchdiffeq = pytest.importorskip("torchdiffeq")
-    f = FIELDS[field]
-    y0 = np.random.default_rng(0).standard_normal((2, 5, 12, 7)).astype(np.float32)
-    calls = []
-
-    def ft(t, y):
-        calls.append(float(t))
-        return f(t, y)
-
-    grid = time_grid(50)
-    ref = torchdiffeq.odeint(ft, torch.from_numpy(y0), torch.from_numpy(grid), method="dopri5",
-                             atol=[atol], rtol=[rtol]).numpy()
-    ys, st = jax.jit(lambda y: dopri5(f, y, jnp.asarray(grid), atol=atol, rtol=rtol))(y0)
-    st = stats_to_dict(st)
-    assert st["nfe"] == len(calls) and not st["failed"]
-    assert st["t_end"] == pytest.approx(max(calls), rel=1e-2)
-    err = np.abs(np.asarray(ys) - ref).max() / np.abs(ref).max()
-    assert err < 10 * rtol, err
-
-
-def test_dopri5_overshoots_and_interpolates():
-    """A constant velocity: every step grows 10x, the last ends far past t = 1, and the value at
-    1 (and every saved time) is read from the interpolant exactly."""
-    v = np.linspace(-1, 1, 24, dtype=np.float32).reshape(2, 12)
-    y0 = np.ones((2, 12), np.float32)
-    ts = time_grid(50)
-    ys, st = jax.jit(lambda y: dopri5(lambda t, y: jnp.asarray(v) * (1.0 + 0 * t), y, jnp.asarray(ts)))(y0)
-    st = stats_to_dict(st)
-    assert st["t_end"] > 1.1 and st["rejected"] == 0 and st["nfe"] == 2 + 6 * st["accepted"]
-    np.testing.assert_allclose(np.asarray(ys), y0[None] + ts[:, None, None] * v[None], atol=1e-5)
-
-
-def test_time_grid_is_torch_linspace():
-    torch = pytest.importorskip("torch")
-    for n in (2, 10, 50, 51):
-        np.testing.assert_array_equal(time_grid(n), torch.linspace(0, 1, n).numpy())
-
 
 def test_sampler_refuses_bad_arguments():
     for kw in [dict(solver="rk4"), dict(cfg_scale=0.5), dict(num_steps=1)]:

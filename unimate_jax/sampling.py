@@ -1,10 +1,10 @@
-"""The jitted sampler: Euler integration of the flow in one `lax.scan`, with CFG and known values.
+"""The paper family's jitted sampler: TADiT as a velocity on the model-free solvers.
 
   x_{k+1} = x_k + (1/N) v_hat(x_k, k/N),   v_hat = v_u + s (v_c - v_u)
-with the conditional and unconditional halves in ONE forward call of batch 2B. Known values
-(keyframes, in-betweening, editing, expansion) are held on the linear path: before each step the
-known entries of x become (1 - tau) x0 + tau x_known, and the output equals x_known there.
-One compile per (batch, frames, joint bucket); cfg_scale is traced, num_steps is static.
+(`solver.euler` over `solver.uniform(N)`, CFG by `solver.guided`: both halves in ONE forward of
+batch 2B). Known values (keyframes, in-betweening, editing, expansion) are held on the linear
+path (`solver.linear_pin`), so the output equals x_known there. One compile per (batch, frames,
+joint bucket); cfg_scale is traced, num_steps is static.
 """
 from __future__ import annotations
 
@@ -13,6 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from unimate_jax.data.batch import BatchError, validate_sampler_inputs
+from unimate_jax.solver import euler, guided, linear_pin, uniform
 
 
 def make_sampler(model, config, compiler_options=None):
@@ -29,33 +30,20 @@ def make_sampler(model, config, compiler_options=None):
     default_steps = int(config.sampling.num_steps)
     default_scale = float(config.sampling.cfg_scale)
 
+    def velocity(params, x, t, cond, uncond):
+        skel, text_tokens, text_mask, frame_mask = cond
+        return model.apply({"params": params}, x, jnp.full((x.shape[0],), t), skel, text_tokens,
+                           text_mask, frame_mask, uncond)
+
     def _sample(params, rng, skel, text_tokens, text_mask, frame_mask, known_values, known_mask,
                 cfg_scale, noise, num_steps):
         b, t = frame_mask.shape
         j = skel.joint_mask.shape[1]
         shape = (b, t, j, feature_dim)
         x0 = jax.random.normal(rng, shape, jnp.float32) if noise is None else noise.astype(jnp.float32)
-        if known_values is not None:
-            known = known_mask[..., None]
-            x_known = jnp.asarray(known_values, jnp.float32)
-        cat = lambda a: jnp.concatenate([a, a], axis=0)
-        skel2 = jax.tree.map(cat, skel)
-        text2, tmask2, fmask2 = cat(text_tokens), cat(text_mask), cat(frame_mask)
-        drop2 = jnp.concatenate([jnp.zeros((b,), bool), jnp.ones((b,), bool)])
-        dt = 1.0 / num_steps
-
-        def step(x, k):
-            tau = k.astype(jnp.float32) * dt
-            if known_values is not None:
-                x = jnp.where(known, (1.0 - tau) * x0 + tau * x_known, x)
-            v = model.apply({"params": params}, cat(x), jnp.full((2 * b,), tau), skel2, text2,
-                            tmask2, fmask2, drop2)
-            v_c, v_u = v[:b], v[b:]
-            return x + dt * (v_u + cfg_scale * (v_c - v_u)), None
-
-        x, _ = jax.lax.scan(step, x0, jnp.arange(num_steps))
-        if known_values is not None:
-            x = jnp.where(known, x_known, x)
+        pin = None if known_values is None else linear_pin(x0, known_values, known_mask[..., None])
+        f = guided(velocity, params, (skel, text_tokens, text_mask, frame_mask), cfg_scale)
+        x = euler(f, x0, jnp.asarray(uniform(num_steps)), pin)
         valid = frame_mask.astype(bool)[:, :, None, None] & skel.joint_mask.astype(bool)[:, None, :, None]
         return jnp.where(valid, x, 0.0)
 

@@ -8,7 +8,7 @@
 Path: rig -> `official.condition`'s entries (joint names embedded once per rig, padded to the
 model's slots) -> one batched `official.sample` per chunk (the Euler samplers integrate the
 slots up to the chunk's largest rig, exactly on CPU and rounded up to 8 on accelerators,
-`official.sample.default_slot_multiple`: the rig's `bucket`; rigs of one bucket share a
+`solver.default_slot_multiple`: the rig's `bucket`; rigs of one bucket share a
 compiled sampler) -> `official.to_animation` in the asset's frame, units and joint order ->
 with `foot_lock`, `post.lock_and_measure` (the asset's frame is y up, as the official pipeline
 takes every asset). `precision="bfloat16"` runs the denoiser's compute in bfloat16
@@ -22,8 +22,6 @@ The duck-typed part of `inference.Animator` that `inference.batch.sample_pairs` 
 from __future__ import annotations
 
 import dataclasses
-import functools
-import json
 import time
 from typing import Sequence
 
@@ -154,7 +152,7 @@ class OfficialAnimator:
         cond = {k: v for k, v in rig_conditioning(rig, self.slots, names).items() if k in COND_KEYS}
         self.timings["rig_text"] = time.perf_counter() - t0
         # The Euler samplers integrate the slots up to the chunk's largest rig (rounded as
-        # `official.sample.default_slot_multiple` says): rigs of one bucket share a compiled
+        # `solver.default_slot_multiple` says): rigs of one bucket share a compiled
         # sampler.
         from unimate_jax.official.sample import trimmed_slots
 
@@ -190,7 +188,7 @@ class OfficialAnimator:
         `mask` (each broadcastable to (B, slots, 12, 60)): the official replacement-style Euler
         (`steps` steps on linspace(0, 1, steps + 1); the masked entries set to (1 - t) eps +
         t known at the start and after every step, eps the initial noise)."""
-        from unimate_jax.official.sample import sample
+        from unimate_jax.official.sample import replacement_sample, sample
 
         for r in requests:
             self.check_request(r)
@@ -337,53 +335,3 @@ class OfficialAnimator:
             prompts = [prompts]
         reqs = [Request(rig, p, seed, s, frames) for p in prompts for s in range(samples)]
         return self.generate(reqs, steps=steps, cfg=cfg, batch_size=max(1, len(reqs)))
-
-
-@functools.lru_cache(maxsize=8)
-def _replacement_sampler(cfg_json: str, num_steps: int, guided: bool):
-    import jax
-    import jax.numpy as jnp
-    import ml_collections
-
-    from unimate_jax.inference.model_file import fix_tuples
-    from unimate_jax.official.sample import _velocity_fn, time_grid
-
-    mc = ml_collections.ConfigDict(json.loads(cfg_json))
-    fix_tuples(mc)
-    ts = jnp.asarray(time_grid(num_steps + 1))   # torch.linspace(t0=0, t1=1, num_steps + 1)
-
-    def run(params, cond, eps, known, mask, cfg_scale):
-        v = _velocity_fn(params, mc, cond, guided, cfg_scale)
-
-        def pin(x, t):
-            return jnp.where(mask, (1.0 - t) * eps + t * known, x)
-
-        def step(x, k):
-            t0, t1 = ts[k], ts[k + 1]
-            return pin(x + (t1 - t0) * v(t0, x), t1), None
-
-        x, _ = jax.lax.scan(step, pin(eps, ts[0]), jnp.arange(num_steps))
-        return x
-
-    return jax.jit(run)
-
-
-def replacement_sample(model, cond: dict, noise, known, mask, cfg_scale: float = DEFAULT_CFG,
-                       num_steps: int = DEFAULT_STEPS) -> np.ndarray:
-    """(B, J, 12, T): fixed-step Euler from `noise` with the `mask`ed entries pinned to the
-    linear path toward `known` (all (B, J, 12, T)); CFG as `official.sample` (one 2B forward,
-    unconditional at cfg_scale 1); only the `trimmed_slots` are integrated (`official.sample`),
-    the padded slots of the result hold their initial noise."""
-    import jax.numpy as jnp
-
-    from unimate_jax.official.sample import _cond_arrays, trim_cond, trimmed_slots
-
-    mc = model.config.model
-    fn = _replacement_sampler(json.dumps(mc.to_dict(), sort_keys=True, default=list),
-                              int(num_steps), cfg_scale > 1.0)
-    noise = np.asarray(noise, np.float32)
-    n = trimmed_slots(cond, noise.shape[1])
-    x = fn(model.params, _cond_arrays(trim_cond(cond, n)), jnp.asarray(noise[:, :n]),
-           jnp.asarray(np.asarray(known, np.float32)[:, :n]),
-           jnp.asarray(np.asarray(mask, bool)[:, :n]), jnp.float32(cfg_scale))
-    return np.concatenate([np.asarray(x), noise[:, n:]], axis=1)
