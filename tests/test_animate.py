@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from unimate_jax.inference import model_file
-from unimate_jax.inference.animator import Animator, clip_noise
-from unimate_jax.inference.request import AnimateError, Request
+from unimate_jax.family.paper import clip_noise
+from unimate_jax.inference.animator import Animator
+from unimate_jax.family.request import AnimateError, Request
 
 from conftest import CHICKEN_BVH as CHICKEN
 from conftest import make_tiny_model_file

@@ -12,7 +12,7 @@ import pytest
 from conftest import CHICKEN_BVH, DEMO_GLB
 from unimate_jax import applications as apps
 from unimate_jax import io, joint_groups, kinematics
-from unimate_jax.inference.request import AnimateError, Request
+from unimate_jax.family.request import AnimateError, Request
 
 TOL = 1e-9  # held poses: float64 round trips, relative to the rig's topology diameter
 
@@ -282,8 +282,10 @@ def test_transfer_is_one_sampler_call_per_joint_bucket(animator, monkeypatch, tm
     rigs = [animator.prepare(a) for a in (CHICKEN_BVH, DEMO_GLB, human)]
     assert rigs[1].bucket == rigs[2].bucket != rigs[0].bucket
     calls = []
-    run = animator._run
-    monkeypatch.setattr(animator, "_run", lambda args, *a: calls.append(args[4].shape) or run(args, *a))
+    run = animator.family.sample
+    monkeypatch.setattr(animator.family, "sample",
+                        lambda reqs, text, t, *a: calls.append((len(reqs), t, reqs[0].rig.bucket, 12))
+                        or run(reqs, text, t, *a))
     per_rig = apps.transfer(animator, rigs, apps.caption_of(CHICKEN_BVH), frames=8, steps=2)
     assert sorted(calls) == [(1, 8, 64, 12), (2, 8, 32, 12)]
     assert [len(c) for c in per_rig] == [1, 1, 1]
@@ -306,7 +308,7 @@ def test_caption_of_reads_the_caption_file_next_to_the_motion(tmp_path):
 
 # ----------------------------------------------------------------------------- bad input
 def test_bad_inputs_are_application_errors(animator, chicken_rig, tmp_path):
-    from unimate_jax.inference.request import AnimateError
+    from unimate_jax.family.request import AnimateError
 
     with pytest.raises(apps.ApplicationError, match="outside the 8-frame clip"):
         apps.keyframe_plan(animator, chicken_rig, "walks", CHICKEN_BVH, [0, 30])

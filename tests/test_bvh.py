@@ -266,7 +266,7 @@ def test_frame_count_off_from_the_motion_lines_reads_the_lines_with_a_warning(de
     """Real exporters often write `Frames:` one off from the lines they hold (one more complete
     line, or one fewer): read the complete lines that are there, as Blender's importer does."""
     path = _write(tmp_path, SMALL.replace("Frames: 2", f"Frames: {declared}"))
-    with pytest.warns(UserWarning, match=f"Frames: {declared} declared but 2 complete motion lines"):
+    with pytest.warns(UserWarning, match=f"has 2 complete motion lines, the header says {declared}; reading 2"):
         anim = load_bvh(path)
     assert anim.num_frames == 2
     np.testing.assert_allclose(anim.root_positions, [[0.5, 1.5, 2.5], [0.6, 1.6, 2.6]])

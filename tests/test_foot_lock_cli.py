@@ -11,8 +11,8 @@ import pytest
 from conftest import CHICKEN_BVH, DEMO_GLB
 from unimate_jax import contact, io, kinematics, motion, names
 from unimate_jax.cli import main
-from unimate_jax.inference.decode import decode_clip
-from unimate_jax.inference.request import Request
+from unimate_jax.family.decode import decode_clip
+from unimate_jax.family.request import Request
 
 
 @pytest.fixture

@@ -21,16 +21,18 @@ LAYERS = {
     # 3: pure metrics (numpy/scipy), then 4: post-processing built on them
     "metrics": 3,
     "post": 4,
-    # 5: training beside inference; the released checkpoints' boundary sits on inference
-    "train": 5, "inference": 5, "official": 5,
-    # 6: what drives a model: the applications and the evaluation protocol
-    "applications": 6, "eval": 6,
-    # 7: the command line
-    "cli": 7,
+    # 5: the model families: the interface and the paper family, the released family
+    "family": 5, "official": 5,
+    # 6: training beside inference, each over a family
+    "train": 6, "inference": 6,
+    # 7: what drives a model: the applications and the evaluation protocol
+    "applications": 7, "eval": 7,
+    # 8: the command line
+    "cli": 8,
 }
 # Same layer, still forbidden: inference never imports training (a training workdir is opened by
 # `train.export`, which imports inference, not the other way round).
-FORBIDDEN = {("inference", "train"), ("inference", "official")}
+FORBIDDEN = {("inference", "train")}
 
 
 def _imports():

@@ -310,12 +310,26 @@ def test_held_window_must_fit_the_60_frames(workspace, tmp_path, capsys):
     assert list(tmp_path.iterdir()) == []
 
 
-def test_dopri5_solver_runs_the_official_adaptive_sampler(workspace, tmp_path):
+def test_dopri5_solver_runs_the_official_adaptive_sampler(workspace, tmp_path, capsys):
     out = tmp_path / "dopri5.bvh"
     assert _animate(workspace, "mixamo_f60", workspace["rig7"], out, "--solver", "dopri5") == 0
+    printed = capsys.readouterr()
     _check_clip(workspace["rig7"], out)
+    # The evaluation count of the adaptive solver is shown (2 + 6 per step), and the converted
+    # model prints the bundled model's progress lines.
+    line = next(x for x in printed.out.splitlines() if x.startswith("solver: dopri5, "))
+    nfe = int(line.split(", ")[1].split()[0])
+    assert nfe >= 8 and (nfe - 2) % 6 == 0, line
+    assert "progress: sampled 1 clip of 60 frames" in printed.err
     euler = tmp_path / "euler.bvh"
     assert _animate(workspace, "mixamo_f60", workspace["rig7"], euler) == 0
+    assert "solver: euler, 7 velocity evaluations in 1 sampler call" in capsys.readouterr().out
+    # bfloat16 noise would drive dopri5's step size: refused in one line before any work.
+    refused = tmp_path / "bf16.bvh"
+    assert _animate(workspace, "mixamo_f60", workspace["rig7"], refused, "--solver", "dopri5",
+                    "--precision", "bfloat16") == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: dopri5 with bfloat16") and not refused.exists()
     # same noise, another integrator (8 Euler steps against adaptive steps): another clip
     a, b = (io.load(p).animations[0].rotations for p in (out, euler))
     assert np.abs(a - b).max() > 1e-4
@@ -341,12 +355,13 @@ def test_chain_and_long_clips_continue_the_clip_so_far(workspace, tmp_path, caps
     every later window holds (the official replacement Euler) the clip's frames it overlaps."""
     from unimate_jax import official
     from unimate_jax import rotations as rot
-    from unimate_jax.official.animator import OfficialAnimator
     from unimate_jax.applications.converted import long_features
+    from unimate_jax.inference import Animator
+    from unimate_jax.official.released import ReleasedFamily
     from unimate_jax.official.text import FlanT5
 
     model = official.load(workspace["models"]["mixamo_f60"])
-    animator = OfficialAnimator(model, FlanT5.load(str(workspace["t5"]), width=WIDTH))
+    animator = Animator(ReleasedFamily(model, FlanT5.load(str(workspace["t5"]), width=WIDTH)))
     prepared = animator.prepare(workspace["rig7"])
     (c,), (w0, w1) = long_features(animator, prepared, [(["walk", "run"], 0)], [0, 50], steps=8)
     assert c.shape == (110, 7, 12)

@@ -164,3 +164,12 @@ def apply_overrides(config, overrides: Iterable[str]):
         except (TypeError, ValueError) as e:
             raise ConfigError(f"bad value for {key!r}: {e}") from e
     return config
+
+
+def fix_tuples(config) -> None:
+    """JSON turns tuples into lists; the configs use tuples (joint buckets, mesh shape, ...)."""
+    for key, value in config.items():
+        if hasattr(value, "items"):
+            fix_tuples(value)
+        elif isinstance(value, list):
+            config[key] = tuple(tuple(v) if isinstance(v, list) else v for v in value)

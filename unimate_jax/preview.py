@@ -258,6 +258,31 @@ def check_output(path) -> str:
     return suffix
 
 
+_GIF_MAX_FPS = 50.0   # 20 ms: browsers play shorter GIF delays (10 ms, 0) as 100 ms
+
+
+def gif_delays(num_frames: int, fps: float) -> tuple[int, list[int]]:
+    """(frame step, per-frame delays in ms) of a GIF of `num_frames` frames at `fps`.
+
+    GIF delays are whole centiseconds, so 33.3 ms frames cannot be written: frame k ends at
+    round(100 k / fps) cs (a running rounding: 30, 40, 30 ms at 30 fps), so the delays add up to
+    the clip's length. Above 50 fps every `step`-th frame is kept (60 fps -> 30 fps)."""
+    step = max(1, int(np.ceil(fps / _GIF_MAX_FPS - 1e-9)))
+    kept = len(range(0, num_frames, step))
+    ends = np.round(np.arange(1, kept + 1) * 100.0 * step / fps).astype(np.int64)
+    return step, (np.diff(ends, prepend=0) * 10).tolist()
+
+
+def _save_gif(path, scene: _Scene, fps: float) -> None:
+    """The scene's frames as a looping GIF with exact total duration (`gif_delays`)."""
+    from PIL import Image
+
+    step, delays = gif_delays(scene.num_frames, fps)
+    frames = [Image.fromarray(scene.image(f)) for f in range(0, scene.num_frames, step)]
+    frames[0].save(path, format="GIF", save_all=True, append_images=frames[1:],
+                   duration=delays, loop=0)
+
+
 def render_preview(path, animation, asset=None, *, title: str | None = None,
                    fps: float | None = None, max_faces: int = 4000) -> Path:
     """Renders the clip to a .gif (Pillow) or .mp4 (ffmpeg) movie at 320 x 320 px.
@@ -269,33 +294,34 @@ def render_preview(path, animation, asset=None, *, title: str | None = None,
       asset: optional `RiggedAsset` on the same skeleton; its mesh (at most `max_faces`
         triangles, an even subset of larger meshes) is skinned by linear blend skinning.
       title: the line above the picture (the prompt); default the animation's name.
-      fps: playback rate (default the animation's).
+      fps: playback rate (default the animation's). A GIF plays for the clip's length (its
+        delays alternate, `gif_delays`) and keeps every 2nd (3rd, ...) frame above 50 fps.
     Returns:
       the written path.
     Raises:
       PreviewError for another suffix, .mp4 without `ffmpeg` on PATH, or a mismatched asset.
     """
-    from matplotlib.animation import FFMpegWriter, PillowWriter
+    from matplotlib.animation import FFMpegWriter
 
     path = Path(path)
     suffix = check_output(path)
     fps = float(animation.fps if fps is None else fps)
     if not (np.isfinite(fps) and fps > 0):
         raise PreviewError(f"fps must be positive, got {fps}")
-    if suffix == ".mp4":
-        writer = FFMpegWriter(fps=fps, codec="libx264", extra_args=["-pix_fmt", "yuv420p"])
-    else:
-        writer = PillowWriter(fps=fps)
     scene = _Scene(animation, asset, title if title is not None else animation.name, max_faces)
     path.parent.mkdir(parents=True, exist_ok=True)
     # The temp file keeps the suffix: Pillow and ffmpeg pick the container from it.
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
     os.close(fd)
     try:
-        with writer.saving(scene.fig, tmp, dpi=_DPI):
-            for f in range(scene.num_frames):
-                scene.draw(f)
-                writer.grab_frame()
+        if suffix == ".mp4":
+            writer = FFMpegWriter(fps=fps, codec="libx264", extra_args=["-pix_fmt", "yuv420p"])
+            with writer.saving(scene.fig, tmp, dpi=_DPI):
+                for f in range(scene.num_frames):
+                    scene.draw(f)
+                    writer.grab_frame()
+        else:
+            _save_gif(tmp, scene, fps)
         os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; a preview is an ordinary file
         os.replace(tmp, path)
     except BaseException as e:

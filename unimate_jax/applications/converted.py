@@ -4,7 +4,7 @@ with a converted model.
 A clip of N frames is generated in windows of 60 starting at s_0 = 0 < s_1 < ... (the chain of
 `--chain`: s_i = i (60 - K); `--frames N`: `applications.windows.window_starts`). Window i > 0
 holds its overlap with the clip so far, frames s_i .. (end of the clip so far), with the official
-replacement-style Euler (`OfficialAnimator.sample_features`), in its own canonical frame: the
+replacement-style Euler (held requests of `official.released`), in its own canonical frame: the
 held features are the clip's from s_i, realigned as the official loader realigns a crop
 (`representation.realign`: the facing at the window's first frame becomes the identity). The
 generated window is turned back into the clip's frame (`unrealign`, the exact inverse) and its
@@ -25,7 +25,8 @@ from unimate_jax import kinematics
 from unimate_jax import rotations as rot
 from unimate_jax.applications.expansion import blend_join, default_overlap
 from unimate_jax.applications.windows import default_blend, window_starts
-from unimate_jax.official.animator import OfficialAnimateError
+from unimate_jax.official.released import ReleasedAnimateError
+from unimate_jax.family.request import Request
 from unimate_jax.official.representation import WINDOW, _denormalise, realign, to_animation
 
 
@@ -55,26 +56,26 @@ def long_features(animator, prepared, chains, starts, *, seed: int = 0, steps=No
     Returns (clips, windows): per chain the (starts[-1] + 60, J, 12) raw features of the whole
     clip in its canonical frame, and per window and chain the window's (60, J, 12) raw features
     turned into that frame (its first `overlap` frames are the held ones)."""
-    from unimate_jax.inference.request import Request
-
-    rig, slots = prepared.rig, animator.slots
+    family = animator.family
+    rig, slots = prepared.rig, family.slots
     starts = [int(s) for s in starts]
     if starts[0] != 0 or any(b - a < 1 or b - a >= WINDOW for a, b in zip(starts, starts[1:])):
-        raise OfficialAnimateError(f"window starts {starts}: each window must overlap the one "
+        raise ReleasedAnimateError(f"window starts {starts}: each window must overlap the one "
                                    f"before by 1..{WINDOW - 1} frames")
     clips = [np.zeros((0, rig.num_joints, 12))] * len(chains)
     windows = []
     for i, a in enumerate(starts):
-        reqs = [Request(prepared, prompts[i], seed + i, sample, WINDOW) for prompts, sample in chains]
         k = clips[0].shape[0] - a                           # frames held from the clip so far
         if i == 0:
-            x = animator.sample_features(reqs, steps=steps, cfg=cfg)
+            reqs = [Request(prepared, prompts[i], seed + i, sample, WINDOW)
+                    for prompts, sample in chains]
         else:
-            known = np.stack([_normalised(rig, np.concatenate(
-                [realign(c[a:], rig.parents), np.zeros((WINDOW - k,) + c.shape[1:])]), slots)
-                for c in clips])
-            x = animator.sample_features(reqs, known, animator.frame_mask(range(k)),
-                                         steps=steps, cfg=cfg)
+            mask = family.frame_mask(range(k))
+            reqs = [Request(prepared, prompts[i], seed + i, sample, WINDOW, known=_normalised(
+                rig, np.concatenate([realign(c[a:], rig.parents),
+                                     np.zeros((WINDOW - k,) + c.shape[1:])]), slots),
+                known_mask=mask) for (prompts, sample), c in zip(chains, clips)]
+        x = animator.features(reqs, steps=steps, cfg=cfg)
         raws = [_denormalise(rig, xi) for xi in x]          # (60, J, 12) in the window's frame
         if i:
             raws = [unrealign(r, rig.parents, rot.rot6d_to_matrix(c[a, 0, 3:9]))
@@ -101,7 +102,11 @@ def long_clips(animator, prepared, chains, starts, names, *, blend: int, seed: i
         for b in seams:
             if b < clip.num_frames:
                 clip = _unsink(blend_join(clip, b, min(blend, clip.num_frames - b)), b, blend)
-        out.append(animator.lock(prepared, clip) if animator.foot_lock else clip)
+        if animator.foot_lock:
+            clip, report = animator.family.lock(prepared, clip)
+            animator.last_foot_lock.append(report)
+            animator.timings["foot_lock"] = animator.timings.get("foot_lock", 0.0) + report.seconds
+        out.append(clip)
     return out
 
 
@@ -123,11 +128,11 @@ def check_overlap(overlap, blend) -> tuple[int, int]:
     """(overlap, blend) with the bundled defaults (10 and 10 of 60), or one error."""
     k = default_overlap(WINDOW) if overlap is None else int(overlap)
     if not 1 <= k < WINDOW:
-        raise OfficialAnimateError(f"overlap must be in [1, {WINDOW - 1}] for the released "
+        raise ReleasedAnimateError(f"overlap must be in [1, {WINDOW - 1}] for the released "
                                    f"models' {WINDOW}-frame windows, got {k}")
     m = default_blend(WINDOW, k) if blend is None else int(blend)
     if not 0 <= m <= WINDOW - k:
-        raise OfficialAnimateError(f"blend must be in [0, {WINDOW - k}] (the frames after the "
+        raise ReleasedAnimateError(f"blend must be in [0, {WINDOW - k}] (the frames after the "
                                    f"overlap), got {m}")
     return k, m
 
@@ -143,7 +148,7 @@ def chain(animator, prepared, prompts, *, overlap=None, blend=None, seed: int = 
     under prompt i, named "prompt 1 -> prompt 2 -> ..."."""
     prompts = [prompts] if isinstance(prompts, str) else list(prompts)
     if not prompts:
-        raise OfficialAnimateError("no prompt given: a chain needs at least one prompt")
+        raise ReleasedAnimateError("no prompt given: a chain needs at least one prompt")
     k, m = check_overlap(overlap, blend)
     starts = chain_starts(len(prompts), k)
     name = " -> ".join(p.strip() for p in prompts)[:64]

@@ -45,7 +45,7 @@ def edit_plan(animator, rig, motion, joints, prompts, *, start: int = 0, frames:
               overlap=None, blend=None) -> Plan:
     """The requests of `edit` (see there) and the poses their clips hold."""
     from unimate_jax.applications.keyframes import _clip_length
-    from unimate_jax.inference.request import Request
+    from unimate_jax.family.request import Request
     from unimate_jax.post import rig_ground_level
 
     rig = _rig(animator, rig)

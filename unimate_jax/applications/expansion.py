@@ -87,7 +87,7 @@ def chain_segments(animator, asset, prompts, *, frames: int | None = None, overl
                    cfg=None) -> list[list[Animation]]:
     """The segments of `chain` (arguments there): per sample, one `frames`-long `Animation` per
     prompt, segment i's first `overlap` frames equal to segment i-1's last ones."""
-    from unimate_jax.inference.request import Request
+    from unimate_jax.family.request import Request
 
     rig = _rig(animator, asset)
     prompts = [prompts] if isinstance(prompts, str) else list(prompts)
@@ -103,7 +103,7 @@ def chain_segments(animator, asset, prompts, *, frames: int | None = None, overl
     if not 0 <= m <= t - k:
         raise ApplicationError(f"blend must be in [0, {t - k}] (the frames after the overlap), got {m}")
     for p in prompts:  # every prompt is checked before the first segment is sampled
-        animator._check_prompt(p)
+        animator.family.check_prompt(p)
     calls = SamplerCalls(animator)
     n = len(prompts)
     segs = animator.generate([Request(rig, prompts[0], seed, s, t) for s in range(samples)],

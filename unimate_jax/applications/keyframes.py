@@ -50,7 +50,7 @@ def parse_frames(text: str) -> tuple[int, ...]:
 
 
 def _rig(animator, asset):
-    from unimate_jax.inference.request import Rig
+    from unimate_jax.family.request import Rig
 
     return asset if isinstance(asset, Rig) else animator.prepare(asset)
 
@@ -86,7 +86,7 @@ def keyframe_plan(animator, rig, prompts, source, at, *, to: Sequence[int] | Non
                   frames: int | None = None, seed: int = 0, samples: int = 1, clip=None,
                   single_window: bool = False, overlap=None, blend=None) -> Plan:
     """The requests of `keyframes` (see there) and the poses their clips hold."""
-    from unimate_jax.inference.request import Request
+    from unimate_jax.family.request import Request
     from unimate_jax.post import rig_ground_level
 
     rig = _rig(animator, rig)

@@ -49,7 +49,7 @@ def transfer(animator, assets: Sequence, prompt: str, *, frames: int | None = No
     Returns:
       one list of `samples` `Animation`s per asset (asset order), each in its asset's frame.
     """
-    from unimate_jax.inference.request import Request, Rig
+    from unimate_jax.family.request import Request, Rig
 
     if not assets:
         raise ApplicationError("no assets to animate")

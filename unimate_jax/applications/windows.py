@@ -78,7 +78,7 @@ def windowed_plan(animator, rig, prompts, frames: int, *, first, reference=None,
     reference, mask: as `Plan` (default: nothing held, the rest pose as placeholder); source,
     source_index: as `Plan`; ground: `Request.ground` of every request.
     """
-    from unimate_jax.inference.request import Request
+    from unimate_jax.family.request import Request
 
     frames = int(frames)
     t = min(animator.window, frames)
@@ -147,7 +147,7 @@ def _source_features(animator, rig, plan: Plan, transform, a: int, b: int) -> np
 def run_windows(animator, plan: Plan, *, steps=None, cfg=None) -> list[Animation]:
     """The clips of a windowed `Plan` (module docstring), `plan.frames` frames each, in request
     order; `animator.timings` and `last_foot_lock` pool the windows."""
-    from unimate_jax.inference.request import Request
+    from unimate_jax.family.request import Request
 
     reqs, t, n = plan.requests, plan.window, len(plan.starts)
     rig = reqs[0].rig

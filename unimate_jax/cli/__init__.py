@@ -11,6 +11,7 @@ import argparse
 import importlib
 import os
 import sys
+import warnings
 
 from unimate_jax import __version__
 from unimate_jax.errors import UnimateError
@@ -82,6 +83,18 @@ def _usage_error(argv):
     return error
 
 
+def _notes(show):
+    """A `warnings.showwarning` that prints the package's own warnings (a class defined in
+    `unimate_jax`, e.g. a BVH read with fewer frames than its header says) as one `note:` line
+    on stderr, and hands every other warning to `show`."""
+    def showwarning(message, category, filename, lineno, file=None, line=None):
+        if category.__module__.startswith("unimate_jax."):
+            print(f"note: {message}", file=sys.stderr)
+        else:
+            show(message, category, filename, lineno, file, line)
+    return showwarning
+
+
 def command(name: str):
     """The `main(argv)` of `unimate NAME` (imports its module)."""
     module_name, _, func = COMMANDS[name][0].partition(":")
@@ -110,7 +123,11 @@ def main(argv: list[str] | None = None) -> int:
     default_error = argparse.ArgumentParser.error
     argparse.ArgumentParser.error = _usage_error(rest)
     try:
-        return command(name)(rest) or 0
+        # The library warns and stays quiet by default; here its warnings are notes, not the
+        # Python warning format (file, line, source line) that reads like a crash.
+        with warnings.catch_warnings():
+            warnings.showwarning = _notes(warnings.showwarning)
+            return command(name)(rest) or 0
     except UnimateError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

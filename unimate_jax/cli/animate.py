@@ -102,7 +102,7 @@ def main(argv=None) -> int:
 
 
 def animate_converted(args, src, paths, previews) -> int:
-    """`unimate animate` with a converted released model (`official.animator`; long clips and
+    """`unimate animate` with a converted released model (`official.released`; long clips and
     --chain in 60-frame windows, `applications.converted`)."""
     if args.single_window:
         raise common.CommandError("--single-window is not supported for converted models (they "
@@ -134,6 +134,7 @@ def animate_converted(args, src, paths, previews) -> int:
     timings["load asset"] = time.perf_counter() - t0
     animator, timings["imports"], timings["checkpoint"] = common.load_official(
         args, [(asset.skeleton, fps)])
+    applications.set_progress(animator, args, t0)   # the same progress lines as the bundled model
     t1 = time.perf_counter()
     prepared = animator.prepare(asset)
     timings["rig"] = time.perf_counter() - t1
@@ -150,9 +151,9 @@ def animate_converted(args, src, paths, previews) -> int:
         at, source = keyframes
         motion = animator.rest_motion(prepared) if source == applications.REST else source
         known = animator.known_features(prepared, motion, 0)
-        clips = animator.generate_held(prepared, args.prompt, known, animator.frame_mask(at),
-                                       seed=args.seed, samples=args.samples, steps=args.steps,
-                                       cfg=args.cfg)
+        clips = animator.generate(animator.family.held_requests(
+            prepared, args.prompt, known, animator.frame_mask(at), seed=args.seed,
+            samples=args.samples), steps=args.steps, cfg=args.cfg)
         print(f"keyframes: frames {list(at)} of {args.keyframes_from} held")
     elif long:
         from unimate_jax.applications import converted
@@ -179,6 +180,10 @@ def animate_converted(args, src, paths, previews) -> int:
             clips = [c.replace(rotations=c.rotations[:frames],
                                root_positions=c.root_positions[:frames]) for c in clips]
     common.official_times(animator, timings)
+    evaluations = [n for n in animator.last_evaluations if n is not None]
+    if evaluations:
+        print(f"solver: {animator.family.solver}, {sum(evaluations)} velocity evaluations in "
+              f"{len(evaluations)} sampler call" + ("s" if len(evaluations) > 1 else ""))
     common.print_foot_lock(animator.last_foot_lock, [p.name for p in paths])
     t1 = time.perf_counter()
     for clip, path in zip(clips, paths):

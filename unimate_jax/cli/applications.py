@@ -443,7 +443,7 @@ def transfer_main(argv=None) -> int:
         source_clip = apps.load_motion(motion_path, None, "motion")
     timings["load"] = time.perf_counter() - t0
     converted = is_converted(args.checkpoint)
-    if converted:  # a converted released model (`official.animator`): one slot count, one sampler
+    if converted:  # a converted released model (`official.released`): one slot count, one sampler
         check_official_args(args)
         animator, timings["imports"], timings["checkpoint"] = load_official(
             args, [(a.skeleton, a.animations[0].fps if a.animations else 30.0, s)
@@ -467,7 +467,7 @@ def transfer_main(argv=None) -> int:
     for b, members in sorted(buckets.items()):
         print(f"joint bucket {b}: {', '.join(members)} -> one sampler call")
     if converted:
-        from unimate_jax.inference.request import Request
+        from unimate_jax.family.request import Request
 
         reqs = [Request(rig, prompt, args.seed, k, frames) for rig in rigs
                 for k in range(args.samples)]
@@ -514,7 +514,7 @@ def transfer_main(argv=None) -> int:
 # ------------------------------------------------- in-betweening / editing with a converted model
 def _held_converted(args, prompts, paths, previews, mode: str, at=None) -> int:
     """`unimate inbetween` / `edit` with a converted released model: the official
-    replacement-style Euler (`official.animator.OfficialAnimator.generate_held`) over the
+    replacement-style Euler (`official.released.ReleasedFamily.held_requests`) over the
     model's 60-frame window. inbetween: the source's 60-frame window from the first --at frame,
     whole frames held at a_i - a_0; edit: every joint but the chosen ones held on all frames."""
     from unimate_jax.official.rig import frame_step   # (imports JAX: only on this path)
@@ -563,8 +563,9 @@ def _held_converted(args, prompts, paths, previews, mode: str, at=None) -> int:
         print(f"editing {len(chosen)} of {asset.skeleton.num_joints} joints ({args.joints}); "
               f"frames {start}..{start + 59} (converted {animator.model.family})")
     timings["rig"] = time.perf_counter() - t1
-    clips = animator.generate_held(prepared, prompts, known, mask, seed=args.seed,
-                                   samples=args.samples, steps=args.steps, cfg=args.cfg)
+    clips = animator.generate(animator.family.held_requests(prepared, prompts, known, mask,
+                                                            seed=args.seed, samples=args.samples),
+                              steps=args.steps, cfg=args.cfg)
     official_times(animator, timings)
     print_foot_lock(animator.last_foot_lock, [p.name for p in paths])
     titles = [pr for pr in prompts for _ in range(args.samples)]

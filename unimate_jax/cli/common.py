@@ -120,10 +120,10 @@ def common_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--steps", type=positive(int), help="Euler steps (default: the model's, 50)")
     p.add_argument("--cfg", type=float, help="classifier-free guidance scale (default: the model's; "
                                              "2 for the bundled model, 3 in configs/paper.py)")
-    p.add_argument("--checkpoint", help="a training workdir (its EMA params), a model file "
-                                        "(.npz from `unimate export`) or a converted released "
-                                        "model (.npz from `unimate convert`, docs/released.md); "
-                                        "default: the bundled model")
+    p.add_argument("--checkpoint", type=checkpoint_arg,
+                   help="a training workdir (its EMA params), a model file (.npz from `unimate "
+                        "export`) or a converted released model (.npz from `unimate convert`, "
+                        "docs/released.md); default (or 'default'): the bundled model")
     p.add_argument("--foot-lock", action="store_true",
                    help="pin planted feet (contact joints from the joint names, DLS IK over up to "
                         "three parents; held keyframes and joints are left exact) and print skate "
@@ -139,6 +139,19 @@ def common_args(p: argparse.ArgumentParser) -> None:
                         "position channel, jittery on generated clips; velocity: the integrated "
                         "velocities, which drift; hybrid: x/z integrated, y from the positions)")
     official_args(p)
+
+
+def checkpoint_arg(text: str):
+    """The argparse type of --checkpoint: `default` -> None (the bundled model); an official
+    experiment folder or `.pt` is refused here, before any work, with its `unimate convert` line."""
+    from unimate_jax.inference.bundled import convert_first, is_default
+
+    if is_default(text):
+        return None
+    official = convert_first(text)
+    if official:
+        raise CommandError(f"--checkpoint {official}")
+    return text
 
 
 def enable_compilation_cache(config=None, min_compile_time_s: float | None = None) -> str:
@@ -210,7 +223,7 @@ def print_times(timings: dict, t0: float) -> None:
 
 
 # --------------------------------------------------------------- converted released checkpoints
-# `--checkpoint MODEL.npz` of `unimate convert` runs through `official.animator.OfficialAnimator`
+# `--checkpoint MODEL.npz` of `unimate convert` runs through `official.released.ReleasedFamily`
 # instead of our `Animator`; these options only apply to such a file.
 TEXT_ENCODER_ENV = "UNIMATE_TEXT_ENCODER"
 
@@ -244,12 +257,14 @@ def is_converted(checkpoint) -> bool:
     import json
 
     import numpy as np
+
+    from unimate_jax.inference.bundled import NPZ_ERRORS
     try:
         with np.load(path, allow_pickle=False) as z:
             if "meta" not in z.files:
                 return False
             meta = json.loads(bytes(z["meta"]).decode())
-    except (OSError, ValueError, UnicodeDecodeError, EOFError):
+    except NPZ_ERRORS:   # not ours to judge: the model loader names a damaged or foreign file
         return False
     return isinstance(meta, dict) and str(meta.get("format", "")).startswith("unimate-official-model/")
 
@@ -291,7 +306,8 @@ def official_times(animator, timings: dict) -> None:
 
 
 def load_official(args, skeletons=()):
-    """(OfficialAnimator of --checkpoint, seconds of the imports, seconds of loading).
+    """(`Animator` over the released family of --checkpoint, seconds of the imports, seconds of
+    loading).
 
     skeletons: (skeleton, fps[, label[, face]]) checked against the model's capacity, facing
     (`face`, default --face) and normalization before the text encoder loads."""
@@ -299,8 +315,9 @@ def load_official(args, skeletons=()):
     import jax  # noqa: F401
 
     from unimate_jax import official
-    from unimate_jax.official.animator import OfficialAnimator, check_rig
+    from unimate_jax.inference.animator import Animator
     from unimate_jax.official.condition import model_limits
+    from unimate_jax.official.released import ReleasedFamily, check_rig
     from unimate_jax.official.text import FlanT5
 
     t1 = time.perf_counter()
@@ -315,8 +332,8 @@ def load_official(args, skeletons=()):
     enable_compilation_cache(None, min_compile_time_s=0.2)
     _, _, width = model_limits(model)
     text = FlanT5.load(getattr(args, "text_encoder", None), width=width)
-    animator = OfficialAnimator(model, text, normalization=args.normalization, solver=args.solver,
-                                face=face, source=str(args.checkpoint),
-                                foot_lock=getattr(args, "foot_lock", False),
-                                precision=getattr(args, "precision", None))
+    family = ReleasedFamily(model, text, normalization=args.normalization, solver=args.solver,
+                            face=face, source=str(args.checkpoint),
+                            precision=getattr(args, "precision", None))
+    animator = Animator(family, foot_lock=getattr(args, "foot_lock", False))
     return animator, t1 - t0, time.perf_counter() - t1

@@ -7,7 +7,7 @@ and exit code 2. JAX is imported only by the sampling step, and not at all when 
 the output folder exists already.
 
 A converted released model (`--checkpoint` of `unimate convert`) runs as in `unimate sample`
-(`official.animator.OfficialAnimator`, the options --text-encoder, --normalization, --solver),
+(`official.released.ReleasedFamily`, the options --text-encoder, --normalization, --solver),
 every rig of the split checked against the model before the text encoder loads and any clip is
 sampled. A split has many rigs: each gets its own facing pair, and a rig whose joint names give
 none (the zoo's robot arm and desk lamp) the official sentinel, no facing alignment; `--face
@@ -55,7 +55,7 @@ def converted_setup(args) -> tuple[dict, object]:
 
     def load(split):
         from unimate_jax.eval.generate import split_rigs
-        from unimate_jax.official.animator import AUTO_FACE
+        from unimate_jax.official.released import AUTO_FACE
 
         rigs = split_rigs(split, face)   # each rig's face: its own pair or the sentinel
         sentinel = [rig.name for rig, _, _, f in rigs if f != face]
@@ -64,7 +64,7 @@ def converted_setup(args) -> tuple[dict, object]:
                   "generated without facing alignment (the official sentinel)")
         animator = common.load_official(args, [(skel, fps, rig.name, f) for rig, skel, fps, f in rigs])[0]
         if face is None:
-            animator.face = AUTO_FACE
+            animator.family.face = AUTO_FACE
         return animator
     return settings, load
 

@@ -11,7 +11,7 @@ from unimate_jax.cli import COMMANDS
 def main(argv: list[str]) -> int:
     """`unimate inspect FILE [--json]`."""
     parser = argparse.ArgumentParser(prog="unimate inspect", description=COMMANDS["inspect"][1])
-    parser.add_argument("file", help="a .bvh, .glb or .gltf file")
+    parser.add_argument("file", help="one .bvh, .glb, .gltf or .fbx file")
     parser.add_argument("--json", action="store_true", help="print machine-readable JSON")
     args = parser.parse_args(argv)
     asset = io.load(args.file)

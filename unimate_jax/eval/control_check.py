@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from unimate_jax.eval.splits import zoo_split_rigs
-from unimate_jax.inference.request import Request
+from unimate_jax.family.request import Request
 from unimate_jax.metrics.control import control_figures
 
 PROMPTS = {"walk": "walks forward", "stand": "stands still", "jump": "jumps"}

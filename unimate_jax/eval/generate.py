@@ -8,7 +8,7 @@ records what the clips were made with (checkpoint, steps, cfg and, for a convert
 model, its `settings`: normalization, solver, text encoder, face), and a folder holding clips of
 a different setup is refused.
 
-A converted released model runs through `official.animator.OfficialAnimator` (a `loader` of the
+A converted released model runs through `official.released.ReleasedFamily` (a `loader` of the
 CLI builds it) with `face="auto"`: a split has many rigs, so each rig gets its own facing pair,
 and a rig whose joint names give none (the zoo's robot arm and desk lamp) the official
 sentinel: no facing alignment (`official.rig.face_or_sentinel`).

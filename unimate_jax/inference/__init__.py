@@ -2,7 +2,7 @@
 sampling from a pairs file. Never imports `unimate_jax.train` (a training workdir is opened by
 `train.export.from_workdir`).
 
-Names are handed on lazily: `inference.batch`, `inference.request` and `inference.bundled` are
+Names are handed on lazily: `inference.batch`, `family.request` and `inference.bundled` are
 numpy only, so the CLI can read and check its inputs before `animator` and `model_file` import JAX.
 """
 from __future__ import annotations
@@ -11,12 +11,12 @@ import importlib
 
 _LAZY = {
     "Animator": "unimate_jax.inference.animator",
-    "PRECISIONS": "unimate_jax.inference.animator",
-    "clip_noise": "unimate_jax.inference.animator",
-    "AnimateError": "unimate_jax.inference.request",
-    "Request": "unimate_jax.inference.request",
-    "Rig": "unimate_jax.inference.request",
-    "decode_clip": "unimate_jax.inference.decode",
+    "PRECISIONS": "unimate_jax.family.paper",
+    "clip_noise": "unimate_jax.family.paper",
+    "AnimateError": "unimate_jax.family.request",
+    "Request": "unimate_jax.family.request",
+    "Rig": "unimate_jax.family.request",
+    "decode_clip": "unimate_jax.family.decode",
     "ModelFile": "unimate_jax.inference.model_file",
     "ModelFileError": "unimate_jax.inference.model_file",
     "DEFAULT_MODEL": "unimate_jax.inference.bundled",

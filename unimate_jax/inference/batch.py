@@ -36,7 +36,7 @@ from tqdm import tqdm
 from unimate_jax import __version__, io
 from unimate_jax.errors import UnimateError
 from unimate_jax.fileio import atomic_write_json, json_hash
-from unimate_jax.inference.request import Request
+from unimate_jax.family.request import Request
 from unimate_jax.metrics.foot_contact import mean_foot_contact
 
 FIELDS = ("asset", "prompt", "seed", "frames")
@@ -316,14 +316,13 @@ def _load_assets(todo, pairs):
 def _check_with_model(animator, todo, pairs, assets) -> dict:
     """Everything the model decides (frame range, prompt length, joint count), per line, before
     any clip is sampled; returns {asset path: prepared rig}."""
-    check_prompt = getattr(animator, "_check_prompt", None)  # `Animator`'s token-length check
+    check_prompt = animator.family.check_prompt   # the family's checks (token length, empty)
     rigs = {}
     for rec in todo:
         k, pr = rec["index"], pairs[rec["index"]]
         try:
             animator.check_frames(pr.frames)
-            if check_prompt is not None:
-                check_prompt(pr.prompt)
+            check_prompt(pr.prompt)
             if pr.asset not in rigs:
                 rigs[pr.asset] = animator.prepare(assets[pr.asset][0])
         except UnimateError as e:

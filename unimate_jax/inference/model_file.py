@@ -23,9 +23,11 @@ import jax
 import ml_collections
 import numpy as np
 
+from unimate_jax.config_loading import fix_tuples
 from unimate_jax.errors import UnimateError
 from unimate_jax.fileio import atomic_write_bytes
-from unimate_jax.inference.bundled import DEFAULT_MODEL
+from unimate_jax.inference.bundled import (DEFAULT_MODEL, NPZ_ERRORS, convert_first, is_default,
+                                          unreadable)
 from unimate_jax.model.fingerprint import fingerprint as make_fingerprint
 from unimate_jax.model.tadit import TADiT, param_shapes
 from unimate_jax.motion import FeatureStats
@@ -98,21 +100,47 @@ def save(path, params, stats, config, fingerprint: dict, *, step: int, source: s
     atomic_write_bytes(path, buf.getvalue())
 
 
+def read_npz(path) -> dict[str, np.ndarray]:
+    """Every array of the `.npz` file `path`, read with numpy alone (no pickle); a file that is
+    no npz archive, or a damaged or truncated one, is one `ModelFileError` naming it."""
+    try:
+        z = np.load(path, allow_pickle=False)
+        if not isinstance(z, np.lib.npyio.NpzFile):   # a bare .npy array (no zip, so no "PK")
+            raise ValueError("an .npy array, not an .npz archive")
+        with z:
+            return {k: z[k] for k in z.files}
+    except NPZ_ERRORS as e:
+        raise ModelFileError(unreadable(path, e)) from None
+
+
+def _meta(flat: dict, path) -> dict:
+    """The JSON object of the `meta` member, popped from `flat`."""
+    if "meta" not in flat:
+        raise ModelFileError(f"{path} is not a unimate model file (an .npz without a 'meta' record)")
+    try:
+        meta = json.loads(bytes(flat.pop("meta")).decode())
+    except (ValueError, UnicodeDecodeError):
+        raise ModelFileError(f"{path} is damaged: its 'meta' record is not JSON") from None
+    if not isinstance(meta, dict):
+        raise ModelFileError(f"{path} is not a unimate model file (its 'meta' record is not an "
+                             "object)")
+    return meta
+
+
 def load(path=None) -> ModelFile:
     """Reads a model file (default: the bundled one); checks format, stats and the fingerprint."""
     path = pathlib.Path(path) if path is not None else DEFAULT_MODEL
+    official = convert_first(path)
+    if official:
+        raise ModelFileError(official)
     if not path.is_file():
         if path == DEFAULT_MODEL:
             raise ModelFileError(
                 f"the bundled default model {path} is missing from this installation; reinstall "
                 "unimate-jax from a source tree that has it, or pass --checkpoint DIR|FILE")
         raise ModelFileError(f"model file not found: {path}")
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            flat = {k: z[k] for k in z.files}
-        meta = json.loads(bytes(flat.pop("meta")).decode())
-    except (OSError, ValueError, KeyError, UnicodeDecodeError) as e:
-        raise ModelFileError(f"{path} is not a unimate model file ({type(e).__name__}: {e})") from None
+    flat = read_npz(path)
+    meta = _meta(flat, path)
     if str(meta.get("format", "")).startswith("unimate-official-model/"):
         # A `unimate convert` output: released weights in the official layout, loaded by
         # `unimate_jax.official.load`; rigs, text and the commands come with part 2 (issue 22).
@@ -130,15 +158,6 @@ def load(path=None) -> ModelFile:
     return ModelFile(params, stats, config, fp, int(meta.get("step", 0)), str(path))
 
 
-def fix_tuples(config) -> None:
-    """JSON turns tuples into lists; the configs use tuples (joint buckets, mesh shape, ...)."""
-    for key, value in config.items():
-        if hasattr(value, "items"):
-            fix_tuples(value)
-        elif isinstance(value, list):
-            config[key] = tuple(tuple(v) if isinstance(v, list) else v for v in value)
-
-
 def check_fingerprint(config, params, fingerprint: dict, source: str) -> None:
     """The param tree must be the one the config builds (catches a foreign or edited file)."""
     abstract = param_shapes(TADiT(config.model))
@@ -154,15 +173,19 @@ def check_fingerprint(config, params, fingerprint: dict, source: str) -> None:
 
 
 def resolve(checkpoint=None) -> ModelFile:
-    """None -> the bundled model; a path -> a model file; a `ModelFile` is passed through.
+    """None or `"default"` -> the bundled model; a path -> a model file; a `ModelFile` is passed
+    through. An official experiment folder or `.pt` is refused with its `unimate convert` line.
 
     A training workdir (a folder) is read by `unimate_jax.train.export.from_workdir`, which
     needs the trainer's checkpoint code; inference never imports it."""
-    if checkpoint is None:
+    if is_default(checkpoint):
         return load()
     if isinstance(checkpoint, ModelFile):
         return checkpoint
     path = pathlib.Path(checkpoint).expanduser()
+    official = convert_first(path)
+    if official:
+        raise ModelFileError(official)
     if path.is_dir():
         raise ModelFileError(f"{path} is a folder: a training workdir loads with "
                              "unimate_jax.train.export.from_workdir (or `unimate export` it to a "

@@ -43,6 +43,20 @@ _TOKEN = re.compile(r"[{}]|[^\s{}]+")
 _BAD_NAME = re.compile(r"[{}\r\n\t]")  # braces and line breaks in names would break the grammar
 
 
+class FrameCountWarning(UserWarning):
+    """A BVH whose `Frames:` count differs from its complete motion lines (a cut-off file, or an
+    exporter one off): the lines are read. The CLI prints it as one `note:` line."""
+
+    def __init__(self, path, lines: int, declared: int):
+        # The fields are the args, so a copy (pickle, pytest-xdist) is rebuilt from them.
+        super().__init__(str(path), lines, declared)
+        self.path, self.lines, self.declared = str(path), lines, declared
+
+    def __str__(self) -> str:
+        return (f"{self.path} has {self.lines} complete motion lines, the header says "
+                f"{self.declared}; reading {self.lines}")
+
+
 @dataclasses.dataclass(frozen=True)
 class BVHLayout:
     """The channel layout of a BVH file, per joint in the skeleton's BFS order.
@@ -316,8 +330,7 @@ def _parse_motion(path: str, lines: Sequence[str], start: int, num_channels: int
         raise err(line_of[r], f"non-finite value {rows[r][c]!r} in frame {r} (channel {c})")
     if declared != num_frames:  # warned only once every line is known to be good
         # Blender's importer and other common readers read the lines that are there too.
-        warnings.warn(f"{path}: Frames: {declared} declared but {num_frames} complete motion "
-                      f"lines found; reading the {num_frames} frames", stacklevel=3)
+        warnings.warn(FrameCountWarning(path, num_frames, declared), stacklevel=3)
     return values, frame_time
 
 
@@ -328,7 +341,8 @@ def load_bvh(path: str | os.PathLike) -> Animation:
       An `Animation` on a BFS-ordered `Skeleton` (names, OFFSETs, End Sites from the file),
       fps = 1 / frame time, name = the file stem. `read_layout(path)` gives the channel layout.
       A `Frames:` count that differs from the complete motion lines present (real exporters are
-      often one off) reads the lines that are there, with a `UserWarning`.
+      often one off, a cut-off file has fewer) reads the lines that are there, with a
+      `FrameCountWarning` (a `UserWarning`).
     Raises:
       BVHError ("<file>:<line>: <what is wrong>") on malformed input (an incomplete or
       non-numeric motion line, ...); FileNotFoundError.
@@ -377,10 +391,39 @@ def _read_hierarchy(path: Path) -> tuple[list[str], int, list[_Joint], list]:
     if not tokens.items:
         raise BVHError(f"{path}:{first + 1}: empty hierarchy (no ROOT joint)")
     tokens.end_line = motion + 1 if motion < len(lines) else len(lines)
+    if motion >= len(lines):
+        _check_not_cut(tokens, len(lines))
     joints, ends = _parse_hierarchy(tokens)
     if motion >= len(lines):
         raise BVHError(f"{path}:{len(lines)}: missing MOTION section")
     return lines, motion, joints, ends
+
+
+def _check_not_cut(tokens: _Tokens, last: int) -> None:
+    """A file without MOTION whose hierarchy leaves a block open was cut off inside it: say so,
+    rather than what the cut makes of the last token (a channel "Yrotatio", a number "0.")."""
+    open_blocks: list[str] = []
+    block, name, name_line = "a joint", [], None
+    for tok, line in tokens.items:
+        if line == name_line and tok not in ("{", "}"):   # a joint name (names may hold spaces)
+            name.append(tok)
+            continue
+        if name_line is not None:
+            block = f"joint {' '.join(name)!r}" if name else "a joint"
+            name_line = None
+        if tok in ("ROOT", "JOINT"):
+            name, name_line = [], line
+        elif tok == "End":
+            block = "an End Site"
+        elif tok == "{":
+            open_blocks.append(block)
+        elif tok == "}" and open_blocks:
+            open_blocks.pop()
+    if open_blocks or not any(tok == "{" for tok, _ in tokens.items):
+        where = f" in {open_blocks[-1]}" if open_blocks else ""
+        raise tokens.error(last, f"the file ends inside the hierarchy at line {last}{where} "
+                                 "(unexpected end of hierarchy, no MOTION section: a truncated "
+                                 "file?)")
 
 
 def _skeleton(path: Path, joints: list[_Joint], ends) -> tuple[Skeleton, np.ndarray]:

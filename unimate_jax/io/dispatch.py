@@ -26,10 +26,12 @@ def load(path: str | os.PathLike) -> RiggedAsset:
 
     .bvh gives an asset with an empty mesh and `animations=[clip]`; .glb/.gltf go through
     `load_gltf`; .fbx is converted to GLB by the assimp command line (`convert_fbx`, into a
-    temporary folder that is removed afterwards) and then read by `load_gltf`. Other suffixes
-    raise `FormatError`.
+    temporary folder that is removed afterwards) and then read by `load_gltf`. Other suffixes,
+    and a folder, raise `FormatError`.
     """
     path = Path(path)
+    if path.is_dir():
+        raise FormatError(folder_message(path))
     suffix = path.suffix.lower()
     if suffix == ".bvh":
         anim = load_bvh(path)
@@ -44,6 +46,15 @@ def load(path: str | os.PathLike) -> RiggedAsset:
             return _load_converted(path, convert_fbx(path, tmp))
     raise FormatError(f"{path}: unsupported file type {path.suffix or '(none)'!r} "
                       f"(expected one of {', '.join(SUFFIXES)})")
+
+
+def folder_message(path: Path) -> str:
+    """`path` is a folder: what a reader takes instead, and a file of the folder to try."""
+    found = sorted(p for p in path.iterdir() if p.suffix.lower() in SUFFIXES and p.is_file())
+    kinds = f"{', '.join(SUFFIXES[:-1])} or {SUFFIXES[-1]}"
+    hint = (f" (it holds {len(found)} such file{'s' if len(found) > 1 else ''}, e.g. {found[0]})"
+            if found else "")
+    return f"{path} is a folder, not a rig file; give one {kinds} file{hint}"
 
 
 def _load_converted(path: Path, glb: Path) -> RiggedAsset:

@@ -18,6 +18,8 @@ import json
 import os
 import pathlib
 import tempfile
+import zipfile
+import zlib
 from collections import OrderedDict
 
 import numpy as np
@@ -79,16 +81,49 @@ def save(path, tensors: "OrderedDict[str, np.ndarray]", stats: dict, official_co
     return path
 
 
+# What reading an .npz raises on a file that is none or is damaged: a cut-off archive or a CRC
+# mismatch (zipfile.BadZipFile, EOFError), a corrupt member (zlib.error), no zip at all
+# (ValueError: numpy would then suggest pickle), a missing member (KeyError). Our own model files
+# keep the same list in `inference.bundled`, a layer above this one.
+_NPZ_ERRORS = (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, zlib.error)
+
+
+def _arrays(path: pathlib.Path, only=None) -> dict:
+    """The arrays of npz `path` (all, or those of `only` it has), or one OfficialModelFileError
+    saying it is not an npz archive or is damaged / truncated."""
+    try:
+        z = np.load(path, allow_pickle=False)
+        if not isinstance(z, np.lib.npyio.NpzFile):   # a bare .npy array
+            raise ValueError("an .npy array, not an .npz archive")
+        with z:
+            return {k: z[k] for k in z.files if only is None or k in only}
+    except _NPZ_ERRORS as e:
+        with open(path, "rb") as f:
+            zipped = f.read(2) == b"PK"   # every zip (so every .npz) starts with "PK"
+        if not zipped:
+            raise OfficialModelFileError(f"{path} is not a model file (not an .npz archive)") from None
+        # zipfile says "File is not a zip file" of a cut-off archive (its index is at the end).
+        cut = isinstance(e, EOFError) or str(e) == "File is not a zip file"
+        detail = "" if cut else f": {e}"
+        raise OfficialModelFileError(f"{path} is damaged or truncated (an unreadable .npz "
+                                     f"archive{detail}); convert it again") from None
+
+
 def read_meta(path) -> dict:
     """The `meta` record of an npz model file, or raises OfficialModelFileError."""
     path = pathlib.Path(path)
     if not path.is_file():
         raise OfficialModelFileError(f"model file not found: {path}")
+    arrays = _arrays(path, only=("meta",))
+    if "meta" not in arrays:
+        raise OfficialModelFileError(f"{path} is not a model file (an .npz without a 'meta' record)")
     try:
-        with np.load(path, allow_pickle=False) as z:
-            return json.loads(bytes(z["meta"]).decode())
-    except (OSError, ValueError, KeyError, UnicodeDecodeError, EOFError) as e:
-        raise OfficialModelFileError(f"{path} is not a model file ({type(e).__name__}: {e})") from None
+        meta = json.loads(bytes(arrays["meta"]).decode())
+    except (ValueError, UnicodeDecodeError):
+        raise OfficialModelFileError(f"{path} is damaged: its 'meta' record is not JSON") from None
+    if not isinstance(meta, dict):
+        raise OfficialModelFileError(f"{path} is not a model file (its 'meta' record is not an object)")
+    return meta
 
 
 def is_official(path) -> bool:
@@ -108,16 +143,19 @@ def read(path) -> tuple[dict, "OrderedDict[str, np.ndarray]", dict]:
         raise OfficialModelFileError(
             f"{path}: model file format {meta.get('format')!r}, this version reads {FORMAT} "
             "(convert the experiment folder again with `unimate convert`)")
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            names = set(z.files)
-            tensors = OrderedDict((k, z[f"state_dict/{k}"]) for k in meta["order"])
-            stats: dict = {}
-            for name in sorted(n for n in names if n.startswith("stats/")):
-                _, dtype_name, key = name.split("/", 2)
-                stats.setdefault(dtype_name, {})[key] = z[name]
-    except (OSError, ValueError, KeyError, EOFError) as e:
-        raise OfficialModelFileError(f"{path}: damaged model file ({type(e).__name__}: {e})") from None
+    arrays = _arrays(path)
+    order = meta.get("order")
+    if not isinstance(order, list):
+        raise OfficialModelFileError(f"{path} is damaged: its 'meta' record has no tensor list")
+    missing = [k for k in order if f"state_dict/{k}" not in arrays]
+    if missing:
+        raise OfficialModelFileError(f"{path} is damaged: {len(missing)} of its {len(order)} "
+                                     f"tensors are missing (first {missing[0]!r})")
+    tensors = OrderedDict((k, arrays[f"state_dict/{k}"]) for k in order)
+    stats: dict = {}
+    for name in sorted(n for n in arrays if n.startswith("stats/")):
+        _, dtype_name, key = name.split("/", 2)
+        stats.setdefault(dtype_name, {})[key] = arrays[name]
     fp = meta.get("fingerprint") or {}
     if fp.get("inventory_hash") != inventory_hash(tensors):
         raise OfficialModelFileError(f"{path}: its tensors do not match its inventory (damaged file)")

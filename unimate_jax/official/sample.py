@@ -35,6 +35,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from unimate_jax.config_loading import fix_tuples
 from unimate_jax.official.forward import COND_KEYS, apply
 from unimate_jax.solver import (SolverError, check_method, guided, integrate, linear_pin,
                                 linspace, slot_count, unconditional)
@@ -57,8 +58,6 @@ def velocity(mc):
 def _sampler(cfg_json: str, solver: str, guided_: bool, atol: float, rtol: float):
     """jit(run(params, cond, noise, ts, cfg_scale, known, mask) -> (x, info)) for one config."""
     import ml_collections
-
-    from unimate_jax.inference.model_file import fix_tuples
 
     mc = ml_collections.ConfigDict(json.loads(cfg_json))
     fix_tuples(mc)

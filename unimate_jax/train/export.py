@@ -13,7 +13,9 @@ import jax
 import ml_collections
 import numpy as np
 
+from unimate_jax.config_loading import fix_tuples
 from unimate_jax.inference import model_file
+from unimate_jax.inference.bundled import convert_first
 from unimate_jax.inference.model_file import ModelFile, ModelFileError
 from unimate_jax.model.fingerprint import fingerprint
 from unimate_jax.motion import FeatureStats
@@ -34,7 +36,7 @@ def from_workdir(workdir, step: int | None = None) -> ModelFile:
     if not (workdir / "config.json").is_file():
         raise ModelFileError(f"{workdir}/config.json (the run's config) is missing")
     config = ml_collections.ConfigDict(json.loads((workdir / "config.json").read_text()))
-    model_file.fix_tuples(config)
+    fix_tuples(config)
     if not (workdir / "stats.json").is_file():
         raise ModelFileError(f"{workdir}/stats.json (the run's feature statistics) is missing")
     stats = FeatureStats.load(workdir / "stats.json")
@@ -55,7 +57,11 @@ def from_workdir(workdir, step: int | None = None) -> ModelFile:
 
 
 def resolve(checkpoint=None) -> ModelFile:
-    """None -> the bundled model; a directory -> an Orbax workdir (EMA); a file -> a model file."""
+    """None -> the bundled model; a directory -> an Orbax workdir (EMA); a file -> a model file.
+    An official experiment folder is refused with its `unimate convert` line."""
+    official = isinstance(checkpoint, (str, pathlib.Path)) and convert_first(checkpoint)
+    if official:
+        raise ModelFileError(official)
     if checkpoint is not None and pathlib.Path(checkpoint).expanduser().is_dir():
         return from_workdir(pathlib.Path(checkpoint).expanduser())
     return model_file.resolve(checkpoint)

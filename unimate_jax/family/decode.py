@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from unimate_jax import motion
-from unimate_jax.inference.request import AnimateError, Request
+from unimate_jax.family.request import AnimateError, Request
 from unimate_jax.post import GROUND_RAMP, clamp_to_ground, lock_and_measure, rig_ground_level
 
 

@@ -1,7 +1,9 @@
-"""A converted released model wherever our `Animator` is used (animate, sample, transfer).
+"""The released family behind the family interface (`unimate_jax.family`): a converted released
+model wherever the `inference.Animator` runs (animate, sample, evaluate, the applications).
 
-    animator = OfficialAnimator(official.load(path), FlanT5.load(dir, width=768),
-                                normalization="objaverse", solver="euler")
+    family = ReleasedFamily(official.load(path), FlanT5.load(dir, width=768),
+                            normalization="objaverse", solver="euler")
+    animator = Animator(family)
     rig = animator.prepare(asset)                  # canonical rig + joint-axis conditioning
     clips = animator.animate(rig, prompts, seed=0, samples=1)   # -> [Animation] on the asset
 
@@ -10,14 +12,16 @@ model's slots) -> one batched `official.sample` per chunk (the Euler samplers in
 slots up to the chunk's largest rig, exactly on CPU and rounded up to 8 on accelerators,
 `solver.default_slot_multiple`: the rig's `bucket`; rigs of one bucket share a
 compiled sampler) -> `official.to_animation` in the asset's frame, units and joint order ->
-with `foot_lock`, `post.lock_and_measure` (the asset's frame is y up, as the official pipeline
+with foot locking, `post.lock_and_measure` (the asset's frame is y up, as the official pipeline
 takes every asset). `precision="bfloat16"` runs the denoiser's compute in bfloat16
-(the model config's `dtype`; params stay float32). The released models generate 60 feature
-frames at the rig's model rate (30 fps for 30/60/120 fps sources); the flow starts from seeded
-Gaussian noise in (slots, 12, 60).
+(the model config's `dtype`; params stay float32; refused with dopri5, `solver.check_method`).
+The released models generate 60 feature frames at the rig's model rate (30 fps for 30/60/120
+fps sources); the flow starts from seeded Gaussian noise in (slots, 12, 60).
 
-The duck-typed part of `inference.Animator` that `inference.batch.sample_pairs` uses is kept:
-`check_frames`, `prepare` (a rig with `.bucket`), `generate(requests, ...)`, `last_foot_lock`.
+Held values (keyframes, in-betweening, editing, expansion windows): `Request.known` and
+`known_mask` in the official layout, (slots, 12, 60) normalised features and bools
+(`known_features`, `frame_mask`, `joint_mask`, `held_requests`): a batch with any runs the
+official replacement-style Euler (`official.sample.replacement_sample`).
 """
 from __future__ import annotations
 
@@ -27,10 +31,17 @@ from typing import Sequence
 
 import numpy as np
 
+from unimate_jax.animation import Animation
 from unimate_jax.errors import UnimateError
+from unimate_jax.family.request import Request
+from unimate_jax.names import standardize
 from unimate_jax.official.condition import caption, load_asset, model_limits, rig_conditioning
-from unimate_jax.official.representation import WINDOW, to_animation
+from unimate_jax.official.forward import COND_KEYS
+from unimate_jax.official.representation import WINDOW, encode, to_animation
 from unimate_jax.official.rig import OfficialRigError, Rig, build_rig, face_or_sentinel
+from unimate_jax.official.sample import replacement_sample, sample, trimmed_slots
+from unimate_jax.post import lock_and_measure
+from unimate_jax.solver import check_method
 
 NORMALIZATIONS = ("objaverse", "mixamo", "truebones")
 AUTO_FACE = "auto"     # face=: each rig's own pair, the official sentinel where it has none
@@ -38,7 +49,7 @@ DEFAULT_CFG = 3.0      # the official sampler's guidance scale
 DEFAULT_STEPS = 50     # the official time grid: linspace(0, 1, 50)
 
 
-class OfficialAnimateError(UnimateError, ValueError):
+class ReleasedAnimateError(UnimateError, ValueError):
     """A request a converted model cannot serve (frame count, unsupported option)."""
 
 
@@ -93,18 +104,28 @@ def _stack(conds: Sequence[dict]) -> dict:
     return out
 
 
-class OfficialAnimator:
-    """Prompts on rigs -> `Animation`s with a converted released model (see the module doc)."""
+class ReleasedFamily:
+    """A converted released model (`OfficialModel`) + its text encoder, as a model family.
+
+    normalization: which of the model's statistics normalise rigs (`NORMALIZATIONS`); solver:
+    "euler" (the 50-point official grid) or "dopri5"; face: (right, left) raw names, "none"
+    (the official sentinel), AUTO_FACE (each rig's pair, else the sentinel) or None (the
+    rule); precision: None, "float32" or "bfloat16" (the denoiser's compute dtype)."""
+
+    name = "released"
+    default_steps = DEFAULT_STEPS
+    default_cfg = DEFAULT_CFG
+    window = WINDOW
 
     def __init__(self, model, text, *, normalization: str | None = None, solver: str = "euler",
-                 face=None, source: str = "", foot_lock: bool = False,
-                 precision: str | None = None):
+                 face=None, source: str = "", precision: str | None = None):
         normalization = normalization or default_normalization(model)
         if normalization not in NORMALIZATIONS:
             raise OfficialRigError(f"unknown normalization {normalization!r}; choose from "
                                    f"{', '.join(NORMALIZATIONS)}")
         if precision not in (None, "float32", "bfloat16"):
-            raise OfficialAnimateError(f"unknown precision {precision!r} (float32 or bfloat16)")
+            raise ReleasedAnimateError(f"unknown precision {precision!r} (float32 or bfloat16)")
+        check_method(solver, precision=precision)
         if precision and precision != model.config.model.get("dtype", "float32"):
             # The model's compute dtype (params stay float32): one config key of the forward.
             config = model.config.copy_and_resolve_references()
@@ -114,25 +135,47 @@ class OfficialAnimator:
         self.text = text
         self.normalization = normalization
         self.solver = solver
-        self.face = face    # (right, left) raw names, "none" (sentinel), AUTO_FACE or None
+        self.face = face
         self.source = source
         self.slots, self.max_depth, self.width = model_limits(model)
-        mc = model.config.model
-        self.cross_attention = mc.get("text_conditioning", "") == "cross_attention"
-        self.foot_lock = bool(foot_lock)
-        self.reset()
+        self.cross_attention = model.config.model.get("text_conditioning", "") == "cross_attention"
 
-    # -------------------------------------------------------------- what sample_pairs uses
+    @property
+    def max_joints(self) -> int:
+        return int(self.slots)
+
+    # -------------------------------------------------------------- requests
     def check_frames(self, frames) -> int:
         """The released models generate exactly 60 feature frames."""
         if frames is not None and int(frames) != WINDOW:
-            raise OfficialAnimateError(f"frames={frames}: the released models generate {WINDOW} "
+            raise ReleasedAnimateError(f"frames={frames}: the released models generate {WINDOW} "
                                        "frames (at the rig's model rate, 30 fps for 30/60 fps)")
         return WINDOW
 
+    @staticmethod
+    def check_prompt(prompt) -> str:
+        """The prompt as given; "" is the release's empty caption (its `caption` embeds it)."""
+        if not isinstance(prompt, str):
+            raise ReleasedAnimateError(f"prompt {prompt!r}: expected text")
+        return prompt
+
+    def check_request(self, request, frames: int) -> None:
+        if not isinstance(request.rig, PreparedRig):
+            raise ReleasedAnimateError("the request's rig was not prepared by this family")
+        if (request.known is None) != (request.known_mask is None):
+            raise ReleasedAnimateError("held values need both `known` and `known_mask`")
+        if request.known is not None:
+            shape = (self.slots, 12, WINDOW)
+            if np.shape(request.known) != shape or np.shape(request.known_mask) != shape:
+                raise ReleasedAnimateError(f"held values of shape {np.shape(request.known)} and "
+                                           f"mask {np.shape(request.known_mask)}; the released "
+                                           f"layout is {shape}")
+            if not np.all(np.isfinite(request.known)):
+                raise ReleasedAnimateError("held values contain NaN or inf")
+
+    # -------------------------------------------------------------- rig preparation
     def prepare(self, asset, face=None) -> PreparedRig:
         """`asset` (`io.RiggedAsset`, `Animation`, or a path) -> `PreparedRig` (names embedded)."""
-        t0 = time.perf_counter()
         if hasattr(asset, "skeleton") and hasattr(asset, "animations"):
             skeleton = asset.skeleton
             fps = asset.animations[0].fps if asset.animations else 30.0
@@ -146,131 +189,77 @@ class OfficialAnimator:
         if names.shape != (rig.num_joints, self.width):
             raise OfficialRigError(f"the text encoder gives {names.shape[-1]}-wide embeddings; "
                                    f"the model takes {self.width}")
-        from unimate_jax.official.forward import COND_KEYS
-
         # Only what the denoiser reads: the rest (parents, stats rows) is per-rig, not batched.
         cond = {k: v for k, v in rig_conditioning(rig, self.slots, names).items() if k in COND_KEYS}
-        self.timings["rig_text"] = time.perf_counter() - t0
         # The Euler samplers integrate the slots up to the chunk's largest rig (rounded as
-        # `solver.default_slot_multiple` says): rigs of one bucket share a compiled
-        # sampler.
-        from unimate_jax.official.sample import trimmed_slots
-
+        # `solver.default_slot_multiple` says): rigs of one bucket share a compiled sampler.
         bucket = trimmed_slots({"n_joints": [rig.num_joints]}, self.slots)
         return PreparedRig(rig=rig, cond=cond, bucket=bucket, asset=asset)
 
-    def _caption(self, prompt: str) -> dict:
+    # -------------------------------------------------------------- sampling
+    def encode_prompts(self, prompts: dict) -> dict:
+        """{request prompt: caption conditioning (batch of one)}."""
         tokens = self.text.embed_tokens if self.cross_attention else None
-        return caption(prompt, self.text.embed, tokens, self.width)
+        return {p: caption(q, self.text.embed, tokens, self.width) for p, q in prompts.items()}
 
-    def generate(self, requests, steps: int | None = None, cfg: float | None = None,
-                 batch_size: int = 16) -> list:
-        """One `Animation` per `inference.Request` (rig a `PreparedRig`, prompt, seed, sample).
+    def sample(self, requests, text: dict, frames: int, steps: int, cfg: float):
+        """(x (B, slots, 12, 60) normalised features, info) for one chunk of `requests`.
 
         Noise: standard normal (slots, 12, 60) from numpy's generator seeded (seed, sample).
-        Known values (keyframes, editing) are refused: see `check_request`."""
-        self.reset()
-        out = []
-        for start in range(0, len(requests), batch_size):
-            part = list(requests[start:start + batch_size])
-            # Pad the chunk to batch_size (repeating the last request) so every chunk, the last
-            # one included, runs the same compiled sampler.
-            pad = batch_size - len(part) if len(requests) > batch_size else 0
-            feats = self.sample_features(part + [part[-1]] * pad, steps=steps, cfg=cfg)
-            out += self.finish([r.rig for r in part], feats, [r.prompt for r in part])
-        return out
-
-    def sample_features(self, requests, known=None, mask=None, *, steps: int | None = None,
-                        cfg: float | None = None) -> np.ndarray:
-        """(B, slots, 12, 60) normalised features, one sampler call for the B `requests`.
-
-        Without `known`: the animator's solver on the official 50-point grid. With `known` and
-        `mask` (each broadcastable to (B, slots, 12, 60)): the official replacement-style Euler
-        (`steps` steps on linspace(0, 1, steps + 1); the masked entries set to (1 - t) eps +
-        t known at the start and after every step, eps the initial noise)."""
-        from unimate_jax.official.sample import replacement_sample, sample
-
-        for r in requests:
-            self.check_request(r)
-        steps = DEFAULT_STEPS if steps is None else int(steps)
-        cfg = DEFAULT_CFG if cfg is None else float(cfg)
-        if known is not None and steps < 1:
-            raise OfficialAnimateError(f"steps={steps}: at least one Euler step")
+        Without held values: the family's solver on the official `steps`-point grid; with some
+        (the others all-False): the official replacement-style Euler (`steps` steps on
+        linspace(0, 1, steps + 1))."""
         if not cfg >= 1.0:
-            raise OfficialAnimateError(f"cfg must be >= 1.0, got {cfg}")
-        t0 = time.perf_counter()
-        captions = {p: self._caption(p) for p in dict.fromkeys(r.prompt for r in requests)}
-        cond = _stack([{**r.rig.cond, **captions[r.prompt]} for r in requests])
+            raise ReleasedAnimateError(f"cfg must be >= 1.0, got {cfg}")
+        cond = _stack([{**r.rig.cond, **text[r.prompt]} for r in requests])
         noise = np.stack([np.random.default_rng([int(r.seed) & 0xFFFFFFFF, int(r.sample)])
                           .standard_normal((self.slots, 12, WINDOW)).astype(np.float32)
                           for r in requests])
-        t1 = time.perf_counter()
-        if known is None:
-            x = sample(self.model, cond, noise, cfg_scale=cfg, solver=self.solver, num_steps=steps)
-        else:
-            x = replacement_sample(self.model, cond, noise, np.broadcast_to(known, noise.shape),
-                                   np.broadcast_to(mask, noise.shape), cfg_scale=cfg,
+        t0 = time.perf_counter()
+        if any(r.known is not None for r in requests):
+            shape = (self.slots, 12, WINDOW)
+            known = np.stack([np.zeros(shape, np.float32) if r.known is None else r.known
+                              for r in requests])
+            mask = np.stack([np.zeros(shape, bool) if r.known_mask is None else r.known_mask
+                             for r in requests])
+            x = replacement_sample(self.model, cond, noise, known, mask, cfg_scale=cfg,
                                    num_steps=steps)
-        self.timings["text"] = self.timings.get("text", 0.0) + t1 - t0
-        self.timings["sample"] = self.timings.get("sample", 0.0) + time.perf_counter() - t1
-        return x
+            nfe = steps
+        else:
+            if steps < 2:
+                raise ReleasedAnimateError(f"steps={steps}: the official grid needs at least 2 points")
+            x, info = sample(self.model, cond, noise, cfg_scale=cfg, solver=self.solver,
+                             num_steps=steps, return_info=True)
+            nfe = info["nfe"]
+        return x, {"sample": time.perf_counter() - t0, "nfe": nfe}
 
-    def finish(self, rigs, feats, names, holds=None) -> list:
-        """`official.to_animation` of each clip's features (slots or J, 12, T) on its
-        `PreparedRig`, foot locked with `foot_lock` (`post.lock_and_measure` in the asset's
-        frame, y up as the official pipeline takes it; `holds`: optional (T, J) bool per clip,
-        held entries it must not move)."""
-        out = []
-        for k, (prepared, x, name) in enumerate(zip(rigs, feats, names)):
-            t0 = time.perf_counter()
-            clip = to_animation(prepared.rig, x, name=name or "unimate")
-            self.timings["decode"] = self.timings.get("decode", 0.0) + time.perf_counter() - t0
-            if self.foot_lock:
-                clip = self.lock(prepared, clip, None if holds is None else holds[k])
-            out.append(clip)
-        return out
+    def decode(self, x, request, foot_lock: bool = False):
+        """(`official.to_animation` of features x (slots or J, 12, T) on the request's rig,
+        `post.FootLockReport` or None): foot locked in the asset's frame (y up, as the official
+        pipeline takes it), the held entries left alone."""
+        clip = to_animation(request.rig.rig, x, name=request.prompt or "unimate")
+        if not foot_lock:
+            return clip, None
+        hold = None if request.known_mask is None else self.hold(request.rig, request.known_mask)
+        return self.lock(request.rig, clip, hold)
 
     def lock(self, prepared: PreparedRig, clip, hold=None):
-        """`clip` foot locked (`post.lock_and_measure`, y up), its report appended to
-        `last_foot_lock`; hold: optional (T, J) bool of entries it must not move."""
-        from unimate_jax.names import standardize
-        from unimate_jax.post import lock_and_measure
-
-        clip, report = lock_and_measure(clip, standardize(list(prepared.skeleton.names)), up=1,
-                                        hold=hold)
-        self.last_foot_lock.append(report)
-        self.timings["foot_lock"] = self.timings.get("foot_lock", 0.0) + report.seconds
-        return clip
-
-    def reset(self) -> None:
-        """Starts a call: its `timings` (seconds by stage) and `last_foot_lock` (one
-        `post.FootLockReport` per clip, with foot_lock on) empty."""
-        self.timings = {"text": 0.0, "sample": 0.0, "decode": 0.0, "compile": 0.0}
-        self.last_foot_lock = []
-
-    @staticmethod
-    def check_request(request) -> None:
-        if getattr(request, "known", None) is not None:
-            raise OfficialAnimateError("keyframes, in-betweening, editing and expansion are not "
-                                       "supported for converted models yet")
-        if not isinstance(request.rig, PreparedRig):
-            raise OfficialAnimateError("the request's rig was not prepared by this animator")
+        """(clip foot locked by `post.lock_and_measure` (y up), its report); hold: optional
+        (T, J) bool of entries it must not move."""
+        return lock_and_measure(clip, standardize(list(prepared.skeleton.names)), up=1, hold=hold)
 
     # -------------------------------------------------------------- held values (replacement)
     def known_features(self, prepared: PreparedRig, animation, start: int = 0) -> np.ndarray:
         """(slots, 12, 60) normalised features of `animation` (on the rig's skeleton) from
         feature frame `start`, as the official loader encodes them (zero padding slots)."""
-        from unimate_jax.official.representation import encode
-
         norm, _ = encode(prepared.rig, animation, start)
         out = np.zeros((self.slots, 12, WINDOW), np.float32)
         out[:prepared.num_joints] = norm[0]
         return out
 
-    def rest_motion(self, prepared: PreparedRig):
+    @staticmethod
+    def rest_motion(prepared: PreparedRig):
         """The rig's rest pose held still for 61 poses (60 feature frames) at its model rate."""
-        from unimate_jax.animation import Animation
-
         skel = prepared.skeleton
         rot = np.zeros((WINDOW + 1, skel.num_joints, 4))
         rot[..., 0] = 1.0
@@ -281,7 +270,7 @@ class OfficialAnimator:
         """(slots, 12, 60) bool: the official in-betweening mask (whole frames held)."""
         bad = [f for f in frames if not 0 <= f < WINDOW]
         if bad:
-            raise OfficialAnimateError(f"held frame {bad[0]} is outside the released models' "
+            raise ReleasedAnimateError(f"held frame {bad[0]} is outside the released models' "
                                        f"{WINDOW}-frame window (0..{WINDOW - 1})")
         mask = np.zeros((self.slots, 12, WINDOW), bool)
         mask[:, :, list(frames)] = True
@@ -297,22 +286,18 @@ class OfficialAnimator:
                 mask[k] = True
         return mask
 
-    def generate_held(self, prepared: PreparedRig, prompts, known: np.ndarray, mask: np.ndarray,
-                      *, seed: int = 0, samples: int = 1, steps: int | None = None,
-                      cfg: float | None = None) -> list:
-        """Clips holding `known` where `mask` (both (slots, 12, 60)): the official
-        replacement-style Euler (`sample_features`), `samples` per prompt, prompt-major."""
-        from unimate_jax.inference.request import Request
-
+    @staticmethod
+    def held_requests(prepared: PreparedRig, prompts, known: np.ndarray, mask: np.ndarray, *,
+                      seed: int = 0, samples: int = 1) -> list:
+        """Requests holding `known` where `mask` (both (slots, 12, 60)), `samples` per prompt,
+        prompt-major, for `Animator.generate`."""
         if isinstance(prompts, str):
             prompts = [prompts]
-        reqs = [Request(prepared, p, seed, k, WINDOW) for p in prompts for k in range(samples)]
-        self.reset()
-        x = self.sample_features(reqs, known, mask, steps=steps, cfg=cfg)
-        return self.finish([prepared] * len(reqs), x, [r.prompt for r in reqs],
-                           [self.hold(prepared, mask)] * len(reqs))
+        return [Request(prepared, p, seed, k, WINDOW, known=known, known_mask=mask)
+                for p in prompts for k in range(samples)]
 
-    def hold(self, prepared: PreparedRig, mask: np.ndarray) -> np.ndarray:
+    @staticmethod
+    def hold(prepared: PreparedRig, mask: np.ndarray) -> np.ndarray:
         """(60, J) bool in the asset's joint order: joints with a held slot at a frame (slot j
         carries joint j's position and velocity and its parent's rotation, so a held slot also
         holds its parent), what foot locking must leave alone."""
@@ -324,14 +309,3 @@ class OfficialAnimator:
         out = np.zeros_like(held)
         out[:, rig.order] = held
         return out
-
-    def animate(self, rig: PreparedRig, prompts, *, frames=None, seed: int = 0,
-                steps: int | None = None, cfg: float | None = None, samples: int = 1) -> list:
-        """`samples` clips per prompt (prompt-major), as `Animator.animate`."""
-        from unimate_jax.inference.request import Request
-
-        frames = self.check_frames(frames)
-        if isinstance(prompts, str):
-            prompts = [prompts]
-        reqs = [Request(rig, p, seed, s, frames) for p in prompts for s in range(samples)]
-        return self.generate(reqs, steps=steps, cfg=cfg, batch_size=max(1, len(reqs)))

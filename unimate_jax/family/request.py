@@ -53,7 +53,9 @@ class Rig:
 class Request:
     """One clip to generate: a rig, a prompt, a seed, the sample index and the frame count.
 
-    Known values (keyframes, in-betweening, editing, expansion; `unimate_jax.applications`):
+    Known values (keyframes, in-betweening, editing, expansion; `unimate_jax.applications`), in
+    the family's layout (the released family: (slots, 12, 60) features and bools, the official
+    layout, `official.released`); the paper family's:
       known: optional (frames, J, 12) features in the model's normalised feature space
         (`stats.normalize` of `motion.encode` in the clip's canonical frame).
       known_mask: (frames, J) bool, where `known` is held: the sampler keeps those entries on
