@@ -27,7 +27,7 @@ from unimate_jax.applications.expansion import blend_join, default_overlap
 from unimate_jax.applications.windows import default_blend, window_starts
 from unimate_jax.official.released import ReleasedAnimateError
 from unimate_jax.family.request import Request
-from unimate_jax.official.representation import WINDOW, _denormalise, realign, to_animation
+from unimate_jax.official.representation import WINDOW, denormalise, realign, to_animation
 
 
 def unrealign(clip: np.ndarray, parents, facing: np.ndarray) -> np.ndarray:
@@ -76,7 +76,7 @@ def long_features(animator, prepared, chains, starts, *, seed: int = 0, steps=No
                                      np.zeros((WINDOW - k,) + c.shape[1:])]), slots),
                 known_mask=mask) for (prompts, sample), c in zip(chains, clips)]
         x = animator.features(reqs, steps=steps, cfg=cfg)
-        raws = [_denormalise(rig, xi) for xi in x]          # (60, J, 12) in the window's frame
+        raws = [denormalise(rig, xi) for xi in x]          # (60, J, 12) in the window's frame
         if i:
             raws = [unrealign(r, rig.parents, rot.rot6d_to_matrix(c[a, 0, 3:9]))
                     for r, c in zip(raws, clips)]

@@ -14,18 +14,20 @@ from __future__ import annotations
 
 import numpy as np
 
+from unimate_jax import joint_groups
 from unimate_jax.animation import Animation
-from unimate_jax.applications.frames import (ApplicationError, clip_frame, known_features,
-                                             load_motion, match_rig)
-from unimate_jax.applications.keyframes import _prompts, _rig
+from unimate_jax.applications.frames import (ApplicationError, clip_frame, frame_range,
+                                             known_features, load_motion, match_rig)
+from unimate_jax.applications.inputs import check_samples, clip_length, prepared_rig, prompt_list
 from unimate_jax.applications.plan import Plan
+from unimate_jax.applications.windows import windowed_plan
+from unimate_jax.family.request import Request
+from unimate_jax.post import rig_ground_level
 
 
 def selected_joints(rig, joints) -> tuple[int, ...]:
     """BFS indices chosen by `joints`: a spec string or names for `joint_groups.resolve_joints`,
     a sequence of int indices, or a (J,) bool mask."""
-    from unimate_jax import joint_groups
-
     j = rig.num_joints
     arr = None if isinstance(joints, str) else np.asarray(joints)
     if arr is not None and arr.dtype == bool:
@@ -44,14 +46,9 @@ def edit_plan(animator, rig, motion, joints, prompts, *, start: int = 0, frames:
               seed: int = 0, samples: int = 1, clip=None, single_window: bool = False,
               overlap=None, blend=None) -> Plan:
     """The requests of `edit` (see there) and the poses their clips hold."""
-    from unimate_jax.applications.keyframes import _clip_length
-    from unimate_jax.family.request import Request
-    from unimate_jax.post import rig_ground_level
-
-    rig = _rig(animator, rig)
-    prompts = _prompts(prompts)
-    if samples < 1:
-        raise ApplicationError(f"samples must be >= 1, got {samples}")
+    rig = prepared_rig(animator, rig)
+    prompts = prompt_list(prompts)
+    check_samples(samples)
     src = match_rig(rig, load_motion(motion, clip, "motion to edit"), "motion to edit")
     if not 0 <= start < src.num_frames:
         raise ApplicationError(f"start frame {start} is outside the motion's {src.num_frames} "
@@ -60,7 +57,7 @@ def edit_plan(animator, rig, motion, joints, prompts, *, start: int = 0, frames:
     if start + t > src.num_frames:
         raise ApplicationError(f"frames {start}..{start + t - 1} run past the motion's "
                                f"{src.num_frames} frames")
-    t = _clip_length(animator, t, single_window)
+    t = clip_length(animator, t, single_window)
     window = src.replace(rotations=src.rotations[start:start + t],
                          root_positions=src.root_positions[start:start + t])
     chosen = selected_joints(rig, joints)
@@ -71,11 +68,9 @@ def edit_plan(animator, rig, motion, joints, prompts, *, start: int = 0, frames:
     transform = clip_frame(rig, window, 0)
     ground = rig_ground_level(rig, src)  # the edited clip stands where the --motion clip stands
     if t > animator.window and not single_window:
-        from unimate_jax.applications.windows import _slice, windowed_plan
-
         w = animator.window
         # Velocities of the first window's last frame from the source's next frame.
-        known0 = known_features(animator, rig, _slice(src, start, start + w + 1), transform)[:w]
+        known0 = known_features(animator, rig, frame_range(src, start, start + w + 1), transform)[:w]
         return windowed_plan(animator, rig, prompts, t,
                              first=lambda w: (known0, mask[:w], transform), reference=window,
                              mask=mask, source=src, source_index=start + np.arange(t),

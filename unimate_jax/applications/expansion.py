@@ -27,8 +27,9 @@ from unimate_jax import kinematics
 from unimate_jax import rotations as rot
 from unimate_jax.animation import Animation
 from unimate_jax.applications.frames import ApplicationError, clip_frame, known_features
-from unimate_jax.applications.keyframes import _rig
-from unimate_jax.post import FootLockReport
+from unimate_jax.applications.inputs import check_samples, prepared_rig
+from unimate_jax.family.request import Request
+from unimate_jax.post import FootLockReport, raise_out_of_floor, rig_ground_level
 
 
 def default_overlap(frames: int) -> int:
@@ -87,14 +88,11 @@ def chain_segments(animator, asset, prompts, *, frames: int | None = None, overl
                    cfg=None) -> list[list[Animation]]:
     """The segments of `chain` (arguments there): per sample, one `frames`-long `Animation` per
     prompt, segment i's first `overlap` frames equal to segment i-1's last ones."""
-    from unimate_jax.family.request import Request
-
-    rig = _rig(animator, asset)
+    rig = prepared_rig(animator, asset)
     prompts = [prompts] if isinstance(prompts, str) else list(prompts)
     if not prompts:
         raise ApplicationError("no prompt given: a chain needs at least one prompt")
-    if samples < 1:
-        raise ApplicationError(f"samples must be >= 1, got {samples}")
+    check_samples(samples)
     t = animator.check_frames(frames)
     k = default_overlap(t) if overlap is None else int(overlap)
     if not 1 <= k < t:
@@ -121,9 +119,9 @@ def chain_segments(animator, asset, prompts, *, frames: int | None = None, overl
             known[:k] = known_features(animator, rig, prev, transform)[t - k:]
             reqs.append(Request(rig, prompt, seed + i, s, t, known, mask, transform))
         new = animator.generate(reqs, steps=steps, cfg=cfg, label=f"segment {i + 1}/{n}")
-        segs = [_unsink(animator, r, blend_join(s, k, m, (prev.rotations[t - k - 1],
-                                                          prev.root_positions[t - k - 1])),
-                        range(k, k + m), mask[:, 0])
+        segs = [unsink(animator, r, blend_join(s, k, m, (prev.rotations[t - k - 1],
+                                                         prev.root_positions[t - k - 1])),
+                       range(k, k + m), mask[:, 0])
                 for s, prev, r in zip(new, segs, reqs)]
         calls.add()
         for o, s in zip(out, segs):
@@ -178,11 +176,11 @@ def blend_join(segment: Animation, start: int, frames: int, before=None, hold=No
     return segment.replace(rotations=q, root_positions=p)
 
 
-def _unsink(animator, request, clip: Animation, frames, hold_root) -> Animation:
-    """The blended frames raised out of the floor the window was grounded on (the blend moves the
-    root towards the held motion's continuation, which can dip below it)."""
-    from unimate_jax.post import raise_out_of_floor, rig_ground_level
-
+def unsink(animator, request, clip: Animation, frames, hold_root) -> Animation:
+    """`clip` (the decoded clip of `request`) with its `frames` (the ones `blend_join` eased)
+    raised out of the floor the request was grounded on: the blend moves the root towards the
+    held motion's continuation, which can dip below it. `hold_root`: (T,) bool, frames whose
+    root is held (never moved). A no-op when the animator does not clamp to the ground."""
     if not animator.ground_clamp or not len(frames):
         return clip
     rig = request.rig

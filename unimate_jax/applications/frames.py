@@ -24,7 +24,7 @@ import math
 
 import numpy as np
 
-from unimate_jax import kinematics, motion
+from unimate_jax import io, kinematics, motion
 from unimate_jax import rotations as rot
 from unimate_jax.animation import Animation
 from unimate_jax.errors import UnimateError
@@ -61,14 +61,19 @@ def clip_frame(rig, clip: Animation, frame: int = 0):
     (no yaw for rigs without a facing pair), with the rig's up axis and scale."""
     base = rig.canonical.transform
     plain = motion.CanonicalTransform(base.up, base.scale, 0.0, np.zeros(3))
-    one = to_canonical(rig, clip.replace(rotations=clip.rotations[frame:frame + 1],
-                                         root_positions=clip.root_positions[frame:frame + 1],
-                                         local_translations=None), plain)
+    one = to_canonical(rig, frame_range(clip, frame, frame + 1), plain)
     _, pos = kinematics.world_transforms(one)
     f = motion.pair_direction(pos[0], rig.facing)
     yaw = 0.0 if float(f @ f) < _DEGENERATE else -math.atan2(f[0], f[2])
     root = _yaw_matrix(yaw) @ one.root_positions[0]
     return motion.CanonicalTransform(base.up, base.scale, yaw, np.array([-root[0], 0.0, -root[2]]))
+
+
+def frame_range(clip: Animation, start: int, stop: int) -> Animation:
+    """Frames `start` .. `stop - 1` of `clip` (rotations and root path; per-frame local
+    translations, which the model's representation does not hold, dropped)."""
+    return clip.replace(rotations=clip.rotations[start:stop],
+                        root_positions=clip.root_positions[start:stop], local_translations=None)
 
 
 def known_features(animator, rig, clip: Animation, transform) -> np.ndarray:
@@ -90,8 +95,6 @@ def load_motion(source, clip=None, what: str = "motion") -> Animation:
 
     clip: for files with several animations, a name or an index (default the first one: the
     one `unimate animate` writes, which Blender activates and viewers play)."""
-    from unimate_jax import io
-
     if isinstance(source, Animation):
         return source
     label = str(source) if not hasattr(source, "animations") else (getattr(source, "name", "") or what)

@@ -20,7 +20,11 @@ import numpy as np
 from unimate_jax.animation import Animation
 from unimate_jax.applications.frames import (ApplicationError, clip_frame, known_features,
                                              load_motion, match_rig, rest_clip)
+from unimate_jax.applications.inputs import check_samples, clip_length, prepared_rig, prompt_list
 from unimate_jax.applications.plan import Plan
+from unimate_jax.applications.windows import windowed_plan
+from unimate_jax.family.request import Request
+from unimate_jax.post import rig_ground_level
 
 REST = "rest"
 _RANGE = re.compile(r"^(\d+):(\d+)$")
@@ -49,19 +53,6 @@ def parse_frames(text: str) -> tuple[int, ...]:
     return tuple(sorted(set(out)))
 
 
-def _rig(animator, asset):
-    from unimate_jax.family.request import Rig
-
-    return asset if isinstance(asset, Rig) else animator.prepare(asset)
-
-
-def _prompts(prompts) -> list[str]:
-    prompts = [prompts] if isinstance(prompts, str) else list(prompts)
-    if not prompts:
-        raise ApplicationError("no prompt given")
-    return prompts
-
-
 def _frames_list(at, what: str) -> list[int]:
     at = parse_frames(at) if isinstance(at, str) else tuple(int(a) for a in at)
     if not at:
@@ -71,29 +62,14 @@ def _frames_list(at, what: str) -> list[int]:
     return list(at)
 
 
-def _clip_length(animator, frames, single_window: bool) -> int:
-    """Frames of the clip: the model's window by default; longer clips run in windows
-    (`windows`) unless `single_window` (then at most `Animator.check_frames`' limit)."""
-    t = animator.window if frames is None else int(frames)
-    if single_window or t <= animator.window:
-        return animator.check_frames(t)
-    if t < 2:
-        raise ApplicationError(f"frames must be >= 2, got {t}")
-    return t
-
-
 def keyframe_plan(animator, rig, prompts, source, at, *, to: Sequence[int] | None = None,
                   frames: int | None = None, seed: int = 0, samples: int = 1, clip=None,
                   single_window: bool = False, overlap=None, blend=None) -> Plan:
     """The requests of `keyframes` (see there) and the poses their clips hold."""
-    from unimate_jax.family.request import Request
-    from unimate_jax.post import rig_ground_level
-
-    rig = _rig(animator, rig)
-    prompts = _prompts(prompts)
-    if samples < 1:
-        raise ApplicationError(f"samples must be >= 1, got {samples}")
-    t = _clip_length(animator, frames, single_window)
+    rig = prepared_rig(animator, rig)
+    prompts = prompt_list(prompts)
+    check_samples(samples)
+    t = clip_length(animator, frames, single_window)
     at = _frames_list(at, "keyframe indices")
     to = list(at) if to is None else _frames_list(to, "target frames")
     if len(to) != len(at):
@@ -126,8 +102,6 @@ def keyframe_plan(animator, rig, prompts, source, at, *, to: Sequence[int] | Non
         ref_rot[b], ref_root[b] = src.rotations[a], src.root_positions[a]
     reference = Animation(rig.skeleton, ref_rot, ref_root, 30.0, None, "keyframes")
     if t > animator.window and not single_window:
-        from unimate_jax.applications.windows import windowed_plan
-
         return windowed_plan(animator, rig, prompts, t,
                              first=lambda w: (known[:w], mask[:w], transform), reference=reference,
                              mask=mask, source=src, source_index=index, overlap=overlap,

@@ -1,11 +1,16 @@
-"""`Plan`: the requests of one application call and what their clips must hold."""
+"""`Plan`: the requests of one application call, what their clips must hold, and how they run:
+one sampler call, or (a clip longer than the model's window, `applications.windows`) its
+windows one after the other (`run_windows`)."""
 from __future__ import annotations
 
 import dataclasses
 
 import numpy as np
 
-from unimate_jax.applications.frames import held_errors
+from unimate_jax.animation import Animation
+from unimate_jax.applications.expansion import SamplerCalls, blend_join, unsink
+from unimate_jax.applications.frames import clip_frame, frame_range, held_errors, known_features
+from unimate_jax.family.request import Request
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -51,8 +56,58 @@ class Plan:
         return [held_errors(c, self.reference, self.mask) for c in clips]
 
     def run(self, animator, steps=None, cfg=None) -> list:
+        """The plan's clips, in request order: one `animator.generate` call, or `run_windows`."""
         if len(self.starts) > 1:
-            from unimate_jax.applications.windows import run_windows
-
             return run_windows(animator, self, steps=steps, cfg=cfg)
         return animator.generate(self.requests, steps=steps, cfg=cfg)
+
+
+def _source_features(animator, rig, plan: Plan, transform, a: int, b: int) -> np.ndarray:
+    """(b - a, J, 12) normalised features of the source frames held at clip frames a .. b-1 in
+    the frame `transform` (zeros where nothing is held); velocities from the source's own next
+    frame, as a single-window plan has them."""
+    out = np.zeros((b - a, rig.num_joints, 12))
+    if plan.source is None:
+        return out
+    idx = plan.source_index[a:b]
+    sel = idx >= 0
+    if sel.any():
+        lo, hi = int(idx[sel].min()), min(int(idx[sel].max()) + 2, plan.source.num_frames)
+        feats = known_features(animator, rig, frame_range(plan.source, lo, hi), transform)
+        out[sel] = feats[idx[sel] - lo]
+    return out
+
+
+def run_windows(animator, plan: Plan, *, steps=None, cfg=None) -> list[Animation]:
+    """The clips of a windowed `Plan` (the algorithm: `applications.windows`' docstring),
+    `plan.frames` frames each, in request order; `animator.timings` and `last_foot_lock` pool
+    the windows."""
+    reqs, t, n = plan.requests, plan.window, len(plan.starts)
+    rig = reqs[0].rig
+    calls = SamplerCalls(animator)
+    clips = animator.generate(reqs, steps=steps, cfg=cfg, label=f"window 1/{n}")
+    calls.add()
+    for i in range(1, n):
+        s, end = plan.starts[i], plan.starts[i - 1] + t
+        k = end - s
+        mask = plan.mask[s:s + t].copy()
+        mask[:k] = True  # the overlap, every joint
+        window = []
+        for r, clip in zip(reqs, clips):
+            transform = clip_frame(rig, clip, s)
+            known = np.zeros((t, rig.num_joints, 12))
+            known[:k] = known_features(animator, rig, frame_range(clip, s, end), transform)
+            known[k:] = _source_features(animator, rig, plan, transform, end, s + t)
+            window.append(Request(rig, r.prompt, r.seed + i, r.sample, t, known, mask, transform,
+                                  r.ground))
+        new = animator.generate(window, steps=steps, cfg=cfg, label=f"window {i + 1}/{n}")
+        calls.add()
+        m = min(plan.blend, t - k)
+        for c, (clip, seg, req) in enumerate(zip(clips, new, window)):
+            seg = blend_join(seg, k, m, (clip.rotations[s - 1], clip.root_positions[s - 1]), hold=mask)
+            seg = unsink(animator, req, seg, range(k, k + m), mask[:, 0])
+            clips[c] = clip.replace(rotations=np.concatenate([clip.rotations[:end], seg.rotations[k:]]),
+                                    root_positions=np.concatenate([clip.root_positions[:end],
+                                                                   seg.root_positions[k:]]))
+    calls.finish()
+    return clips

@@ -12,16 +12,20 @@ from pathlib import Path
 from typing import Sequence
 
 import numpy as np
+from PIL import Image
 
 from unimate_jax.animation import Animation
 from unimate_jax.applications.frames import ApplicationError
+from unimate_jax.applications.inputs import check_samples, prepared_rig
+from unimate_jax.data.captions import CAPTION_FILE_NAMES, CaptionIndex
+from unimate_jax.family.request import Request
+from unimate_jax.fileio import atomic_write_bytes
+from unimate_jax.preview import render_frames
 
 
 def caption_of(motion_path) -> str:
     """The first caption of a motion file from a `captions.json` / `captions.csv` beside it
     (or in a parent folder, the key rules of `data.captions`); ApplicationError if none."""
-    from unimate_jax.data.captions import CAPTION_FILE_NAMES, CaptionIndex
-
     path = Path(motion_path).resolve()
     for folder in [path.parent, *path.parent.parents][:3]:
         files = [folder / n for n in CAPTION_FILE_NAMES if (folder / n).is_file()]
@@ -49,13 +53,10 @@ def transfer(animator, assets: Sequence, prompt: str, *, frames: int | None = No
     Returns:
       one list of `samples` `Animation`s per asset (asset order), each in its asset's frame.
     """
-    from unimate_jax.family.request import Request, Rig
-
     if not assets:
         raise ApplicationError("no assets to animate")
-    if samples < 1:
-        raise ApplicationError(f"samples must be >= 1, got {samples}")
-    rigs = [a if isinstance(a, Rig) else animator.prepare(a) for a in assets]
+    check_samples(samples)
+    rigs = [prepared_rig(animator, a) for a in assets]
     t = animator.check_frames(frames)
     reqs = [Request(rig, prompt, seed, k, t) for rig in rigs for k in range(samples)]
     clips = animator.generate(reqs, steps=steps, cfg=cfg)
@@ -69,11 +70,6 @@ def side_by_side(path, clips: Sequence[Animation], assets: Sequence = (), titles
 
     assets: optional `io.RiggedAsset`s (a mesh is skinned where one has vertices), titles: one
     line per panel. Written atomically."""
-    from PIL import Image
-
-    from unimate_jax.fileio import atomic_write_bytes
-    from unimate_jax.preview import render_frames
-
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix not in (".gif", ".png"):

@@ -17,8 +17,8 @@ its first `blend` generated frames after the overlap are eased onto the held mot
 (`expansion.blend_join`; held entries get no offset and stay exact) and its frames after the
 overlap are appended. The seams (`Plan.joins`, the first generated frame after each overlap)
 are measured as chain joins (`expansion.join_report`, bar `expansion.JOIN_BAR`). Windows run
-one after the other (each needs the one before); the requests of a plan (prompts x samples) go
-into one sampler call per window.
+one after the other (each needs the one before; `plan.run_windows`); the requests of a plan
+(prompts x samples) go into one sampler call per window.
 
     plan = apps.long_plan(animator, rig, "walks forward", 180)   # 4 windows of 60
     clips = plan.run(animator)
@@ -28,9 +28,11 @@ from __future__ import annotations
 import numpy as np
 
 from unimate_jax.animation import Animation
-from unimate_jax.applications.expansion import SamplerCalls, _unsink, blend_join, default_overlap
-from unimate_jax.applications.frames import ApplicationError, clip_frame, known_features, rest_clip
+from unimate_jax.applications.expansion import default_overlap
+from unimate_jax.applications.frames import ApplicationError, rest_clip
+from unimate_jax.applications.inputs import check_samples, prepared_rig, prompt_list
 from unimate_jax.applications.plan import Plan
+from unimate_jax.family.request import Request
 
 
 def window_starts(frames: int, window: int, overlap: int | None = None) -> list[int]:
@@ -78,8 +80,6 @@ def windowed_plan(animator, rig, prompts, frames: int, *, first, reference=None,
     reference, mask: as `Plan` (default: nothing held, the rest pose as placeholder); source,
     source_index: as `Plan`; ground: `Request.ground` of every request.
     """
-    from unimate_jax.family.request import Request
-
     frames = int(frames)
     t = min(animator.window, frames)
     starts = window_starts(frames, t, overlap)
@@ -102,12 +102,9 @@ def windowed_plan(animator, rig, prompts, frames: int, *, first, reference=None,
 def long_plan(animator, rig, prompts, frames: int, *, overlap=None, blend=None, seed: int = 0,
               samples: int = 1) -> Plan:
     """The plan of `animate_long`: each prompt in every window, nothing held but the overlaps."""
-    from unimate_jax.applications.keyframes import _prompts, _rig
-
-    rig = _rig(animator, rig)
-    prompts = _prompts(prompts)
-    if samples < 1:
-        raise ApplicationError(f"samples must be >= 1, got {samples}")
+    rig = prepared_rig(animator, rig)
+    prompts = prompt_list(prompts)
+    check_samples(samples)
     if int(frames) < 2:
         raise ApplicationError(f"frames must be >= 2, got {frames}")
     return windowed_plan(animator, rig, prompts, int(frames), first=lambda t: (None, None, None),
@@ -121,60 +118,3 @@ def animate_long(animator, asset, prompts, frames: int, *, overlap=None, blend=N
     sample k starts from the noise of (seed + i, k)."""
     return long_plan(animator, asset, prompts, frames, overlap=overlap, blend=blend, seed=seed,
                      samples=samples).run(animator, steps, cfg)
-
-
-def _slice(clip: Animation, a: int, b: int) -> Animation:
-    return clip.replace(rotations=clip.rotations[a:b], root_positions=clip.root_positions[a:b],
-                        local_translations=None)
-
-
-def _source_features(animator, rig, plan: Plan, transform, a: int, b: int) -> np.ndarray:
-    """(b - a, J, 12) normalised features of the source frames held at clip frames a .. b-1 in
-    the frame `transform` (zeros where nothing is held); velocities from the source's own next
-    frame, as a single-window plan has them."""
-    out = np.zeros((b - a, rig.num_joints, 12))
-    if plan.source is None:
-        return out
-    idx = plan.source_index[a:b]
-    sel = idx >= 0
-    if sel.any():
-        lo, hi = int(idx[sel].min()), min(int(idx[sel].max()) + 2, plan.source.num_frames)
-        feats = known_features(animator, rig, _slice(plan.source, lo, hi), transform)
-        out[sel] = feats[idx[sel] - lo]
-    return out
-
-
-def run_windows(animator, plan: Plan, *, steps=None, cfg=None) -> list[Animation]:
-    """The clips of a windowed `Plan` (module docstring), `plan.frames` frames each, in request
-    order; `animator.timings` and `last_foot_lock` pool the windows."""
-    from unimate_jax.family.request import Request
-
-    reqs, t, n = plan.requests, plan.window, len(plan.starts)
-    rig = reqs[0].rig
-    calls = SamplerCalls(animator)
-    clips = animator.generate(reqs, steps=steps, cfg=cfg, label=f"window 1/{n}")
-    calls.add()
-    for i in range(1, n):
-        s, end = plan.starts[i], plan.starts[i - 1] + t
-        k = end - s
-        mask = plan.mask[s:s + t].copy()
-        mask[:k] = True  # the overlap, every joint
-        window = []
-        for r, clip in zip(reqs, clips):
-            transform = clip_frame(rig, clip, s)
-            known = np.zeros((t, rig.num_joints, 12))
-            known[:k] = known_features(animator, rig, _slice(clip, s, end), transform)
-            known[k:] = _source_features(animator, rig, plan, transform, end, s + t)
-            window.append(Request(rig, r.prompt, r.seed + i, r.sample, t, known, mask, transform,
-                                  r.ground))
-        new = animator.generate(window, steps=steps, cfg=cfg, label=f"window {i + 1}/{n}")
-        calls.add()
-        m = min(plan.blend, t - k)
-        for c, (clip, seg, req) in enumerate(zip(clips, new, window)):
-            seg = blend_join(seg, k, m, (clip.rotations[s - 1], clip.root_positions[s - 1]), hold=mask)
-            seg = _unsink(animator, req, seg, range(k, k + m), mask[:, 0])
-            clips[c] = clip.replace(rotations=np.concatenate([clip.rotations[:end], seg.rotations[k:]]),
-                                    root_positions=np.concatenate([clip.root_positions[:end],
-                                                                   seg.root_positions[k:]]))
-    calls.finish()
-    return clips
