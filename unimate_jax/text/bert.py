@@ -17,7 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from unimate_jax.text.checkpoint import Checkpoint
+from unimate_jax.text.checkpoint import Checkpoint, flatten_tree, unflatten_tree
 from unimate_jax.text.errors import TextEncoderError
 
 _HIGHEST = jax.lax.Precision.HIGHEST
@@ -183,23 +183,5 @@ def load_params(checkpoint_dir: str | os.PathLike, config: BertConfig, checkpoin
             return ckpt.take(names, shape[::-1]).T
         return ckpt.take(names, shape)
 
-    flat = {path: take(path, leaf) for path, leaf in _flatten(shapes)}
-    return _unflatten(flat)
-
-
-def _flatten(tree, prefix=()):
-    for k, v in tree.items():
-        if isinstance(v, Mapping):
-            yield from _flatten(v, prefix + (k,))
-        else:
-            yield prefix + (k,), v
-
-
-def _unflatten(flat):
-    tree: dict = {}
-    for path, v in flat.items():
-        node = tree
-        for k in path[:-1]:
-            node = node.setdefault(k, {})
-        node[path[-1]] = v
-    return tree
+    flat = {path: take(path, leaf) for path, leaf in flatten_tree(shapes)}
+    return unflatten_tree(flat)

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import json
 import os
-from typing import Sequence
+from typing import Iterator, Mapping, Sequence
 
 import numpy as np
 from safetensors import safe_open
@@ -82,3 +82,24 @@ class Checkpoint:
             st = os.stat(path)
             parts.append(f"{os.path.basename(path)}:{st.st_size}:{st.st_mtime_ns}")
         return ";".join(parts)
+
+
+def flatten_tree(tree: Mapping, prefix: tuple = ()) -> Iterator[tuple[tuple, object]]:
+    """(path, leaf) of every leaf of a nested mapping (a Flax param tree), depth first in the
+    mapping's order; a path is the tuple of keys from the root."""
+    for k, v in tree.items():
+        if isinstance(v, Mapping):
+            yield from flatten_tree(v, prefix + (k,))
+        else:
+            yield prefix + (k,), v
+
+
+def unflatten_tree(flat: Mapping[tuple, object]) -> dict:
+    """The nested dict of {path: leaf} (`flatten_tree`'s inverse)."""
+    tree: dict = {}
+    for path, v in flat.items():
+        node = tree
+        for k in path[:-1]:
+            node = node.setdefault(k, {})
+        node[path[-1]] = v
+    return tree

@@ -19,9 +19,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from unimate_jax.text.checkpoint import Checkpoint
+from unimate_jax.text.bert import activation, masked_softmax_attention, param_shapes
+from unimate_jax.text.checkpoint import Checkpoint, flatten_tree, unflatten_tree
 from unimate_jax.text.errors import TextEncoderError
-from unimate_jax.text.bert import _flatten, _unflatten, activation, masked_softmax_attention, param_shapes
 
 _HIGHEST = jax.lax.Precision.HIGHEST
 
@@ -172,4 +172,4 @@ def load_params(checkpoint_dir: str | os.PathLike, config: T5Config, checkpoint:
             return ckpt.take(_hf_name(path), shape[::-1]).T
         return ckpt.take(_hf_name(path), shape)
 
-    return _unflatten({path: take(path, leaf) for path, leaf in _flatten(shapes)})
+    return unflatten_tree({path: take(path, leaf) for path, leaf in flatten_tree(shapes)})
