@@ -12,6 +12,7 @@ import numpy as np
 from flax import struct
 
 from unimate_jax.data.buckets import DEFAULT_JOINT_BUCKETS, BatchError, joint_bucket
+from unimate_jax.model.config import model_section
 from unimate_jax.skeleton import REL_PAD, Descriptors
 
 __all__ = ["DEFAULT_JOINT_BUCKETS", "BatchError", "joint_bucket", "SkeletonBatch", "MotionBatch", "Batch",
@@ -160,7 +161,7 @@ def validate(batch, config) -> None:
     Raises:
       BatchError naming the field, the expected and the found shape or dtype.
     """
-    mc = config.model if "model" in config else config
+    mc = model_section(config)
     skel = batch.skeleton if isinstance(batch, Batch) else batch
     b, j = validate_skeleton(skel, mc)
     if isinstance(batch, Batch):
@@ -187,7 +188,7 @@ def validate_sampler_inputs(skel: SkeletonBatch, text_tokens, text_mask, frame_m
     naming the field instead of a shape error from inside the traced model. The masks may be
     bool or integer (the sampler casts them).
     """
-    mc = config.model if "model" in config else config
+    mc = model_section(config)
     b, j = validate_skeleton(skel, mc)
     _check("frame_mask", frame_mask, (b, None), "bi")
     _check("text_mask", text_mask, (b, None), "bi")

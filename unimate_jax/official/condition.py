@@ -19,6 +19,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from unimate_jax.animation import Animation
+from unimate_jax.model.config import model_section
 from unimate_jax.official.rig import (OfficialRigError, Rig, build_rig, depths, hop_distances,
                                       relations, spectral_coordinates)
 from unimate_jax.official.representation import WINDOW
@@ -26,14 +27,9 @@ from unimate_jax.official.representation import WINDOW
 _ID6 = np.array([1.0, 0.0, 0.0, 0.0, 1.0, 0.0])
 
 
-def _model_section(model):
-    config = model.config
-    return config.model if "model" in config else config
-
-
 def model_limits(model) -> tuple[int, int, int]:
     """(joint slots, depth cap, text width) of a converted model."""
-    mc = _model_section(model)
+    mc = model_section(model.config)
     return int(mc.joint_buckets[-1]), int(mc.max_depth), int(mc.text_dim)
 
 

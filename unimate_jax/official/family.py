@@ -78,7 +78,9 @@ def temporal_rope_base(num_positions: int) -> float:
     return float((int(8 * num_positions / math.pi) // 100 + 1) * 100)
 
 
-def _model_section(official: dict) -> dict:
+def _checked_model_json(official: dict) -> dict:
+    """The `model` section of an official config.json with the schema's defaults filled in and
+    the legacy `type` key resolved; FamilyError for a missing section or unknown keys."""
     model = official.get("model")
     if not isinstance(model, dict):
         raise FamilyError("official config has no 'model' section")
@@ -98,7 +100,7 @@ def _model_section(official: dict) -> dict:
 
 def family_name(official: dict) -> str:
     """The released family an official config belongs to (shrunk test copies included)."""
-    m = _model_section(official)
+    m = _checked_model_json(official)
     ds = official.get("dataset") or {}
     frames = int(ds.get("max_motion_length") or 0)
     if (m["attention"], m["text_cond"]) == ("full", "cross_attn"):
@@ -119,7 +121,7 @@ def model_config(official: dict) -> ml_collections.ConfigDict:
     """
     from unimate_jax.model.config import base_config, validate_model_config
 
-    m = _model_section(official)
+    m = _checked_model_json(official)
     ds = official.get("dataset")
     if not isinstance(ds, dict):
         raise FamilyError("official config has no 'dataset' section")

@@ -14,6 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from unimate_jax.data.batch import SkeletonBatch
+from unimate_jax.model.config import model_section
 from unimate_jax.model.tadit import TADiT
 
 # The conditioning entries the denoiser reads (others, e.g. edge lists or names, are ignored).
@@ -79,18 +80,13 @@ def _jitted(mc):
     return _JITTED[key]
 
 
-def _model_section(model):
-    config = model.config
-    return config.model if "model" in config else config
-
-
 def forward(model, x, timesteps, cond: dict, force_mask=False) -> np.ndarray:
     """The official `denoiser(x, timesteps, cond, force_mask)` on a converted model (numpy).
 
     model: an `OfficialModel` (or anything with `config` and `params`); x (B, J, 12, T); timesteps
     (B,) flow times in [0, 1]; cond keyed by official names (extra keys ignored).
     """
-    mc = _model_section(model)
+    mc = model_section(model.config)
     arrays = {}
     for k in COND_KEYS:
         if k in cond and cond[k] is not None:

@@ -36,6 +36,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from unimate_jax.config_loading import fix_tuples
+from unimate_jax.model.config import model_section
 from unimate_jax.official.forward import COND_KEYS, apply
 from unimate_jax.solver import (SolverError, check_method, guided, integrate, linear_pin,
                                 linspace, slot_count, unconditional)
@@ -114,7 +115,7 @@ def _check(cfg_scale: float, num_steps: int, least: int) -> None:
 
 def _run(model, cond, noise, ts, cfg_scale, solver, n, known=None, mask=None, atol=ATOL, rtol=RTOL):
     """(x (B, J, 12, T) with the slots past n holding their noise, info) of one sampler call."""
-    mc = model.config.model if "model" in model.config else model.config
+    mc = model_section(model.config)
     fn = _sampler(json.dumps(mc.to_dict(), sort_keys=True, default=list), solver,
                   cfg_scale > 1.0, float(atol), float(rtol))
     noise = np.asarray(noise, np.float32)
