@@ -1,4 +1,14 @@
-"""The training loop: `train_and_evaluate(config, workdir)` (`unimate train` is `cli.train`).
+"""The one training loop of every model family: `train(task, workdir)`; `train_and_evaluate(config,
+workdir)` runs the paper family's task (`train.task.PaperTask`), `train.official.finetune` the
+released family's (`train.official.ReleasedTask`). `unimate train` is `cli.train`.
+
+A task is the training side of a family: `config`, `check_config()`, `prepare(pid, nproc)`
+(text and data, after the batch check), `loss_fn` (params, batch, rng) -> (loss, terms),
+`initial_state(run, rng)` (a fresh run's state), `batches(start, loader_pos, pid, nproc)`
+(host batches from the resumed step), `write_run_files(workdir)`, `describe(start)` (the first
+line, or None), and `check` / `shape_and_tokens` for `run_steps`. Everything else (mesh,
+shardings, AdamW + cosine schedule, EMA, Orbax checkpoints and exact resume, metrics) is here,
+shared.
 
 Order of work, so that every user error surfaces before anything expensive happens:
 config checks (keys, mesh, batch divisibility) -> distributed init -> data -> abstract state and
@@ -19,25 +29,15 @@ import flax.linen as nn
 import jax
 
 from unimate_jax.data.batch import validate
-from unimate_jax.errors import UnimateError
-from unimate_jax.fileio import atomic_write_text
-from unimate_jax.model.config import validate_model_config
 from unimate_jax.model.fingerprint import fingerprint
 from unimate_jax.train import sharding as shd
 from unimate_jax.train import task
 from unimate_jax.train.checkpoint import Checkpointer
+from unimate_jax.train.errors import NonFiniteError, TrainingError  # noqa: F401 (TrainingError: loop's API)
 from unimate_jax.train.metrics import MetricsWriter
 from unimate_jax.train.optimizer import make_optimizer, make_schedule
 from unimate_jax.train.state import init_state
 from unimate_jax.train.step import jit_train_step, make_train_step
-
-
-class TrainingError(UnimateError):
-    """Training stopped on a condition the user has to look at (non-finite loss, ...)."""
-
-
-class NonFiniteError(TrainingError):
-    """The loss or the gradients became NaN/inf; the last good checkpoint is kept."""
 
 
 @dataclasses.dataclass
@@ -49,21 +49,6 @@ class TrainResult:
     start_step: int             # where this call started (0, or the resumed step)
     last_metrics: dict          # host floats of the last step
     workdir: str
-
-
-def _check_config(config) -> None:
-    for section in ("model", "flow", "train", "data", "mesh"):
-        if section not in config:
-            raise TrainingError(f"config has no {section!r} section; expected a config built "
-                                "with unimate_jax.train.config.add_sections")
-    t = config.train
-    if t.steps < 1:
-        raise TrainingError(f"train.steps must be >= 1, got {t.steps}")
-    if t.log_every < 1 or t.checkpoint_every < 1:
-        raise TrainingError("train.log_every and train.checkpoint_every must be >= 1")
-    # Variants validate the model section, but --set / code can still make it impossible
-    # (num_heads that do not divide d_model, attention_impl="foo"): one line, not a Flax crash.
-    validate_model_config(config.model)
 
 
 @dataclasses.dataclass
@@ -92,8 +77,10 @@ class Setup:
                               self.mesh, self.rules)
 
 
-def setup(config, mesh=None, *, stats=None, process_count: int | None = None) -> Setup:
-    """Mesh, optimizer, model/loss and state shardings for `config` (no device work yet).
+def setup(config, mesh=None, *, stats=None, loss_fn=None,
+          process_count: int | None = None) -> Setup:
+    """Mesh, optimizer, model/loss and state shardings for `config` (no device work yet);
+    `loss_fn` (default: the paper family's flow loss with `stats`).
 
     Raises ShardingError for an indivisible batch or param before anything is compiled.
     """
@@ -113,13 +100,14 @@ def setup(config, mesh=None, *, stats=None, process_count: int | None = None) ->
     shd.check_divisible(abstract, state_sh)
     abstract = jax.tree.map(lambda x, s: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=s),
                             abstract, state_sh)
-    return Setup(mesh, step_rules, tx, schedule, init_params, make_loss(stats), state_sh, abstract,
-                 local_batch)
+    return Setup(mesh, step_rules, tx, schedule, init_params,
+                 make_loss(stats) if loss_fn is None else loss_fn, state_sh, abstract, local_batch)
 
 
 def train_and_evaluate(config, workdir, *, batches: Iterator | None = None, stats=None,
                        stream="stdout") -> TrainResult:
-    """Trains TADiT per `config`, writing checkpoints and metrics.jsonl under `workdir`.
+    """Trains TADiT per `config` (the paper family), writing checkpoints and metrics.jsonl under
+    `workdir`.
 
     Args:
       config: full config (model, flow, train, data, mesh sections).
@@ -133,11 +121,14 @@ def train_and_evaluate(config, workdir, *, batches: Iterator | None = None, stat
       TrainResult. Raises UnimateError subclasses for bad configs, foreign checkpoints,
       indivisible batches and non-finite losses (the CLI prints them as one line).
     """
-    _check_config(config)
-    if batches is not None and stats is None and float(config.flow.lambda_geo) > 0:
-        raise TrainingError("train_and_evaluate(batches=...) needs stats= (the statistics the "
-                            "batches were normalised with): the geodesic loss must not run on "
-                            "normalised 6-D channels; or set flow.lambda_geo=0")
+    return train(task.PaperTask(config, batches=batches, stats=stats), workdir, stream=stream)
+
+
+def train(run_task, workdir, *, stream="stdout") -> TrainResult:
+    """Trains `run_task` (a family's task, module docstring) under `workdir`; resumes from its
+    latest checkpoint. Returns TrainResult."""
+    config = run_task.config
+    run_task.check_config()
     if stream == "stdout":
         stream = sys.stdout
     # Multi-process init must precede any device query (also jax.devices() in make_mesh).
@@ -146,15 +137,10 @@ def train_and_evaluate(config, workdir, *, batches: Iterator | None = None, stat
     pid, nproc = jax.process_index(), jax.process_count()
     mesh = shd.make_mesh(config.mesh)
     shd.check_global_batch(int(config.train.batch_size), mesh, nproc)  # before touching data
-    text = task.text_interface(config) if batches is None else None  # width check first
-    dataset = task.open_dataset(config) if batches is None else None
-    if dataset is not None:
-        stats = dataset.stats
-        if stats is None:
-            raise TrainingError(f"dataset {config.data.dir or 'zoo'} has no feature statistics")
-    run = setup(config, mesh, stats=stats, process_count=nproc)
-    if pid == 0 and dataset is not None:
-        _save_run_files(workdir, config, dataset.stats)
+    run_task.prepare(pid, nproc)
+    run = setup(config, mesh, loss_fn=run_task.loss_fn, process_count=nproc)
+    if pid == 0:
+        run_task.write_run_files(workdir)
 
     ckpt = Checkpointer(workdir, max_to_keep=int(config.train.max_to_keep),
                         async_save=bool(config.train.async_checkpoint))
@@ -165,7 +151,7 @@ def train_and_evaluate(config, workdir, *, batches: Iterator | None = None, stat
         steps = int(config.train.steps)
         with jax.set_mesh(mesh):
             if start is None:
-                state = run.init_state(jax.random.key(int(config.train.seed)))
+                state = run_task.initial_state(run, jax.random.key(int(config.train.seed)))
                 start, loader_pos = 0, {"step": 0}
             else:
                 state, loader_pos = ckpt.restore(start, run.abstract_state)
@@ -174,15 +160,18 @@ def train_and_evaluate(config, workdir, *, batches: Iterator | None = None, stat
                     print(f"checkpoint at step {start} >= train.steps={steps}; nothing to do",
                           file=stream)
                 return TrainResult(state, start, start, {}, str(workdir))
-            if batches is None:
-                batches = task.make_batches(config, dataset, start_step=int(loader_pos["step"]),
-                                            process_index=pid, process_count=nproc, text=text)
+            batches = run_task.batches(start, loader_pos, pid, nproc)
             # Records above `start` were logged after the checkpoint we resume from; those steps
             # run again, so they are dropped instead of appearing twice.
             writer = MetricsWriter(workdir, enabled=pid == 0, stream=stream, truncate_after=start)
-            if pid == 0 and stream is not None and start:
-                print(f"resuming from step {start} ({ckpt.directory})", file=stream, flush=True)
-            state, last_metrics = run_steps(config, run, state, batches, start, steps, ckpt, writer)
+            line = run_task.describe(start)
+            if line is None and start:
+                line = f"resuming from step {start} ({ckpt.directory})"
+            if pid == 0 and stream is not None and line:
+                print(line, file=stream, flush=True)
+            state, last_metrics = run_steps(config, run, state, batches, start, steps, ckpt,
+                                            writer, check=run_task.check,
+                                            shape_and_tokens=run_task.shape_and_tokens)
         return TrainResult(state, steps, start, last_metrics, str(workdir))
     finally:
         if writer is not None:
@@ -190,20 +179,8 @@ def train_and_evaluate(config, workdir, *, batches: Iterator | None = None, stat
         ckpt.close()
 
 
-def _save_run_files(workdir: pathlib.Path, config, stats) -> None:
-    """`config.json` + `stats.json` beside the checkpoints, so a workdir is a complete model
-    (`unimate export`, `train.export.from_workdir`) without the config file or the dataset."""
-    workdir.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(workdir / "config.json", config.to_json_best_effort(indent=1, sort_keys=True) + "\n")
-    stats.save(workdir / "stats.json")
-
-
-def _batch_shape_and_tokens(batch) -> tuple[tuple, int]:
-    return tuple(batch.motion.x1.shape), task.tokens_in(batch)
-
-
 def run_steps(config, run: Setup, state, batches, start: int, steps: int, ckpt, writer, *,
-              check=validate, shape_and_tokens=_batch_shape_and_tokens):
+              check=validate, shape_and_tokens=task.shape_and_tokens):
     """The hot loop: dispatch steps asynchronously, sync only at log/checkpoint steps.
 
     Steps `start` .. `steps - 1` on `batches` (host batches); `run` gives the mesh and

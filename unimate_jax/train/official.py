@@ -19,7 +19,9 @@ batches differ from `train.loop`:
   with the model's `cond_mask_prob` (the official CFG training);
 - init: the converted file's weights are both the params and the EMA start;
 - export: `export(workdir, out)` writes the EMA params back as a converted model file.
-Batch k is a pure function of (train.seed, k), so a killed run resumes exactly.
+Batch k is a pure function of (train.seed, k), so a killed run resumes exactly. `ReleasedTask`
+is this family's task for the one trainer (`train.loop.train`): the step, sharding, EMA,
+checkpoints and exact resume are the paper family's.
 """
 from __future__ import annotations
 
@@ -54,11 +56,9 @@ from unimate_jax.text.hashing import HashingTextEncoder
 from unimate_jax.train import sharding as shd, task
 from unimate_jax.train.checkpoint import Checkpointer
 from unimate_jax.train.config import add_sections
-from unimate_jax.train.loop import TrainResult, run_steps
-from unimate_jax.train.metrics import MetricsWriter
-from unimate_jax.train.optimizer import make_optimizer, make_schedule
+from unimate_jax.train.loop import train
+from unimate_jax.train.optimizer import make_optimizer
 from unimate_jax.train.state import TrainState, init_state
-from unimate_jax.train.step import jit_train_step, make_train_step
 from unimate_jax.train.task import zoo_dataset_dir
 
 
@@ -521,107 +521,84 @@ def data_folder(config) -> pathlib.Path:
     return zoo_dataset_dir(config).parent / "bvh"
 
 
+class ReleasedTask:
+    """The released family's task for `loop.train` (module docstring): the converted model's
+    config and weights (both the params and the EMA start), its losses, official windows of
+    `data_folder(config)`; `config.json` + `official.json` beside the checkpoints."""
+
+    check = staticmethod(lambda *_: None)   # dict batches in the official layout, built checked
+
+    def __init__(self, config, init_from, *, text=None, text_encoder=None,
+                 normalization: str | None = None, quiet: bool = False):
+        self.model, self.meta, self.config = load_init(init_from, config)
+        self.init_from = init_from
+        self.normalization = check_normalization(self.model, normalization)
+        self.weights = loss_weights(self.meta["official_config"])
+        self.loss_fn = make_loss_fn(self.config.model, self.weights)
+        self.text, self._text_encoder = text, text_encoder
+        self.clips: list = []
+        self.quiet = quiet   # no skipped-clip lines on stderr
+
+    def check_config(self) -> None:
+        if int(self.config.train.steps) < 1:
+            raise FinetuneError(f"train.steps must be >= 1, got {self.config.train.steps}")
+
+    def prepare(self, pid: int, nproc: int) -> None:
+        if self.text is None:
+            self.text = text_source(self.config, self._text_encoder)
+        self.clips = load_clips(data_folder(self.config), self.model, self.text,
+                                self.normalization, stream=None if self.quiet else sys.stderr)
+
+    def initial_state(self, run, rng):
+        params = jax.tree.map(lambda a: jnp.asarray(a, jnp.float32), self.model.params)
+
+        def fresh(p, k):
+            _, base = jax.random.split(k)
+            # The converted weights (EMA by default) start both the params and the EMA.
+            return TrainState(step=jnp.zeros((), jnp.int32), params=p,
+                              ema_params=jax.tree.map(jnp.copy, p), opt_state=run.tx.init(p),
+                              rng=base)
+        return jax.jit(fresh, out_shardings=run.state_shardings)(params, rng)
+
+    def batches(self, start: int, loader_pos: dict, pid: int, nproc: int):
+        tc = self.config.train
+        return Batches(self.clips, int(tc.batch_size), int(tc.seed), self.config.model,
+                       process_index=pid, process_count=nproc, start_step=start)
+
+    def write_run_files(self, workdir) -> None:
+        workdir = pathlib.Path(workdir)
+        workdir.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(workdir / "config.json",
+                          self.config.to_json_best_effort(indent=1, sort_keys=True) + "\n")
+        record = {"init_from": str(self.init_from), "family": self.model.family,
+                  "weights": self.weights, "normalization": self.normalization,
+                  "official_config": self.meta["official_config"],
+                  "stats": {d: {k: np.asarray(v).tolist() for k, v in e.items()}
+                            for d, e in (self.model.stats or {}).items()}}
+        atomic_write_text(workdir / OFFICIAL_FILE, json.dumps(record, sort_keys=True) + "\n")
+
+    def describe(self, start: int) -> str:
+        return (f"fine-tuning {self.model.family} from {self.init_from} on {len(self.clips)} clips"
+                + (f", resuming from step {start}" if start else ""))
+
+    @staticmethod
+    def shape_and_tokens(batch) -> tuple[tuple, int]:
+        """The motion shape (B, J, 12, T) and the padded tokens B x (T + 1) x J (the rest-pose
+        frame is prepended) of a dict batch."""
+        b, j, _, t = batch["x1"].shape
+        return tuple(batch["x1"].shape), int(b * (t + 1) * j)
+
+
 def finetune(config, workdir, init_from, *, text=None, text_encoder=None,
              stream="stdout", normalization: str | None = None):
     """Fine-tunes the converted model `init_from` per `config`; returns `loop.TrainResult`.
 
     Resumes from the latest checkpoint in `workdir`; writes `official.json` (the release's
     config and statistics) beside `config.json` so that `export` can write a converted file.
-    """
-    if stream == "stdout":
-        stream = sys.stdout
-    model, meta, config = load_init(init_from, config)
-    normalization = check_normalization(model, normalization)
-    tc = config.train
-    if int(tc.steps) < 1:
-        raise FinetuneError(f"train.steps must be >= 1, got {tc.steps}")
-    shd.maybe_initialize_distributed(config.mesh)
-    workdir = pathlib.Path(workdir)
-    pid, nproc = jax.process_index(), jax.process_count()
-    mesh = shd.make_mesh(config.mesh)
-    shd.check_global_batch(int(tc.batch_size), mesh, nproc)
-    text = text if text is not None else text_source(config, text_encoder)
-    clips = load_clips(data_folder(config), model, text, normalization,
-                       stream=sys.stderr if stream is not None else None)
-
-    mc = config.model
-    weights = loss_weights(meta["official_config"])
-    tx, schedule = make_optimizer(tc), make_schedule(tc)
-    _, init_params, _ = task.model_and_loss(config)
-    rng = jax.random.key(int(tc.seed))
-    boxed = jax.eval_shape(lambda k: init_state(init_params, tx, k, boxed=True), rng)
-    rules = shd.logical_rules(config.mesh)
-    state_sh = shd.state_shardings(boxed, mesh, rules)
-    abstract = nn.unbox(boxed)
-    shd.check_divisible(abstract, state_sh)
-    abstract = jax.tree.map(lambda x, s: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=s),
-                            abstract, state_sh)
-    step_rules = rules if config.mesh.get("constrain_activations", False) else ()
-    loss_fn = make_loss_fn(mc, weights)
-
-    if pid == 0:
-        workdir.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(workdir / "config.json",
-                          config.to_json_best_effort(indent=1, sort_keys=True) + "\n")
-        record = {"init_from": str(init_from), "family": model.family, "weights": weights,
-                  "normalization": normalization, "official_config": meta["official_config"],
-                  "stats": {d: {k: np.asarray(v).tolist() for k, v in e.items()}
-                            for d, e in (model.stats or {}).items()}}
-        atomic_write_text(workdir / OFFICIAL_FILE, json.dumps(record, sort_keys=True) + "\n")
-
-    class _Run:  # what run_steps needs: the mesh and the jitted step
-        def __init__(self):
-            self.mesh = mesh
-
-        def step_fn(self, batch, ema_max_decay):
-            return jit_train_step(make_train_step(loss_fn, tx, schedule, ema_max_decay=ema_max_decay),
-                                  state_sh, shd.batch_shardings(batch, mesh), mesh, step_rules)
-
-    ckpt = Checkpointer(workdir, max_to_keep=int(tc.max_to_keep), async_save=bool(tc.async_checkpoint))
-    writer = None
-    try:
-        ckpt.check_fingerprint(fingerprint(mc, abstract.params))
-        start = ckpt.latest_step()
-        steps = int(tc.steps)
-        with jax.set_mesh(mesh):
-            if start is None:
-                params = jax.tree.map(lambda a: jnp.asarray(a, jnp.float32), model.params)
-
-                def fresh(p, k):
-                    _, base = jax.random.split(k)
-                    # The converted weights (EMA by default) start both the params and the EMA.
-                    return TrainState(step=jnp.zeros((), jnp.int32), params=p,
-                                      ema_params=jax.tree.map(jnp.copy, p), opt_state=tx.init(p),
-                                      rng=base)
-                state = jax.jit(fresh, out_shardings=state_sh)(params, rng)
-                start = 0
-            else:
-                state, _ = ckpt.restore(start, abstract)
-            if start >= steps:
-                if pid == 0 and stream is not None:
-                    print(f"checkpoint at step {start} >= train.steps={steps}; nothing to do", file=stream)
-                return TrainResult(state, start, start, {}, str(workdir))
-            batches = Batches(clips, int(tc.batch_size), int(tc.seed), mc, process_index=pid,
-                              process_count=nproc, start_step=start)
-            writer = MetricsWriter(workdir, enabled=pid == 0, stream=stream, truncate_after=start)
-            if pid == 0 and stream is not None:
-                print(f"fine-tuning {model.family} from {init_from} on {len(clips)} clips"
-                      + (f", resuming from step {start}" if start else ""), file=stream, flush=True)
-            # Batches are built from the checked clips in the official layout, not `Batch`es.
-            state, last = run_steps(config, _Run(), state, batches, start, steps, ckpt, writer,
-                                    check=lambda *_: None, shape_and_tokens=_shape_and_tokens)
-        return TrainResult(state, steps, start, last, str(workdir))
-    finally:
-        if writer is not None:
-            writer.close()
-        ckpt.close()
-
-
-def _shape_and_tokens(batch) -> tuple[tuple, int]:
-    """The motion shape (B, J, 12, T) and the padded tokens B x (T + 1) x J (the rest-pose frame
-    is prepended) of a dict batch."""
-    b, j, _, t = batch["x1"].shape
-    return tuple(batch["x1"].shape), int(b * (t + 1) * j)
+    The loop is the paper family's (`loop.train`) with the released family's task."""
+    task = ReleasedTask(config, init_from, text=text, text_encoder=text_encoder,
+                        normalization=normalization, quiet=stream is None)
+    return train(task, workdir, stream=stream)
 
 
 # ----------------------------------------------------------------------------- export

@@ -1,8 +1,8 @@
-"""The UniMate training task: binds TADiT, the flow loss and the data pipeline to the trainer.
+"""The paper family's training task: binds TADiT, the flow loss and the data pipeline to the
+one trainer (`train.loop.train`; the released family's task is `train.official.ReleasedTask`).
 
-The trainer (`state`, `step`, `sharding`, `checkpoint`, `loop`) only sees `init_params(key)`,
-`loss_fn(params, batch, rng) -> (loss, terms)` and an iterator of host batches; this module
-builds those three from a config. The data pipeline is `ShardedDataset(data.dir)` ->
+The trainer (`state`, `step`, `sharding`, `checkpoint`, `loop`) only sees the task's calls
+(`loop`'s docstring): `PaperTask` builds them from a config. The data pipeline is `ShardedDataset(data.dir)` ->
 `make_loader`; with an empty `data.dir` a procedural zoo is generated, curated into shards and
 cached (see `zoo_dataset_dir`).
 """
@@ -19,10 +19,13 @@ from unimate_jax import flow
 from unimate_jax.caches import cache_root
 from unimate_jax.data import curation, loader, zoo
 from unimate_jax.data.shards import ShardedDataset
+from unimate_jax.data.batch import validate
 from unimate_jax.errors import UnimateError
-from unimate_jax.fileio import json_hash
+from unimate_jax.fileio import atomic_write_text, json_hash
+from unimate_jax.model.config import validate_model_config
 from unimate_jax.model.tadit import TADiT, example_inputs
 from unimate_jax.text.source import text_interface
+from unimate_jax.train.errors import TrainingError
 
 ASSETS = pathlib.Path(__file__).resolve().parents[1] / "assets"
 
@@ -162,3 +165,81 @@ def tokens_in(batch) -> int:
     """Padded tokens the model processes: B x (T + 1) x J (the skeleton row is prepended)."""
     b, t, j = batch.motion.x1.shape[:3]
     return int(b * (t + 1) * j)
+
+
+def shape_and_tokens(batch) -> tuple[tuple, int]:
+    """The motion shape (B, T, J, 12) and the padded token count of a `Batch`."""
+    return tuple(batch.motion.x1.shape), tokens_in(batch)
+
+
+def check_config(config) -> None:
+    """The paper family's config checks (sections, train counts, the model section)."""
+    for section in ("model", "flow", "train", "data", "mesh"):
+        if section not in config:
+            raise TrainingError(f"config has no {section!r} section; expected a config built "
+                                "with unimate_jax.train.config.add_sections")
+    t = config.train
+    if t.steps < 1:
+        raise TrainingError(f"train.steps must be >= 1, got {t.steps}")
+    if t.log_every < 1 or t.checkpoint_every < 1:
+        raise TrainingError("train.log_every and train.checkpoint_every must be >= 1")
+    # Variants validate the model section, but --set / code can still make it impossible
+    # (num_heads that do not divide d_model, attention_impl="foo"): one line, not a Flax crash.
+    validate_model_config(config.model)
+
+
+class PaperTask:
+    """The paper family's task for `loop.train`: the zoo / motion files / shards of
+    `config.data` through `make_batches` (or given `batches` with their `stats`), the flow
+    loss, a fresh TADiT init; `config.json` + `stats.json` beside the checkpoints."""
+
+    check = staticmethod(validate)
+    shape_and_tokens = staticmethod(shape_and_tokens)
+
+    def __init__(self, config, *, batches: Iterator | None = None, stats=None):
+        self.config, self._batches, self.stats = config, batches, stats
+        self.dataset = self.text = None
+
+    def check_config(self) -> None:
+        check_config(self.config)
+        if (self._batches is not None and self.stats is None
+                and float(self.config.flow.lambda_geo) > 0):
+            raise TrainingError("train_and_evaluate(batches=...) needs stats= (the statistics the "
+                                "batches were normalised with): the geodesic loss must not run on "
+                                "normalised 6-D channels; or set flow.lambda_geo=0")
+
+    def prepare(self, pid: int, nproc: int) -> None:
+        if self._batches is not None:
+            return
+        self.text = text_interface(self.config)        # the width check first
+        self.dataset = open_dataset(self.config)
+        self.stats = self.dataset.stats
+        if self.stats is None:
+            raise TrainingError(f"dataset {self.config.data.dir or 'zoo'} has no feature statistics")
+
+    @property
+    def loss_fn(self):
+        return model_and_loss(self.config)[2](self.stats)
+
+    def initial_state(self, run, rng):
+        return run.init_state(rng)
+
+    def batches(self, start: int, loader_pos: dict, pid: int, nproc: int):
+        if self._batches is not None:
+            return self._batches
+        return make_batches(self.config, self.dataset, start_step=int(loader_pos["step"]),
+                            process_index=pid, process_count=nproc, text=self.text)
+
+    def write_run_files(self, workdir) -> None:
+        """`config.json` + `stats.json` beside the checkpoints, so a workdir is a complete model
+        (`unimate export`, `train.export.from_workdir`) without the config file or the data."""
+        if self.dataset is None:
+            return
+        workdir = pathlib.Path(workdir)
+        workdir.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(workdir / "config.json",
+                          self.config.to_json_best_effort(indent=1, sort_keys=True) + "\n")
+        self.dataset.stats.save(workdir / "stats.json")
+
+    def describe(self, start: int):
+        return None
