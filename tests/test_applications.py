@@ -39,7 +39,7 @@ def test_clip_frame_puts_the_anchor_at_the_origin_facing_z_and_round_trips(anima
 
     clip = apps.match_rig(chicken_rig, walk)
     for anchor in (0, 61):
-        tf = apps.clip_frame(chicken_rig, clip, anchor)
+        tf = apps.clip_frame(animator, chicken_rig, clip, anchor)
         canon = apps.to_canonical(chicken_rig, clip, tf)
         rot_w, pos_w = kinematics.world_transforms(canon)
         assert np.allclose(canon.root_positions[anchor, [0, 2]], 0.0, atol=1e-12)
@@ -50,7 +50,7 @@ def test_clip_frame_puts_the_anchor_at_the_origin_facing_z_and_round_trips(anima
             motion.decode(feats, chicken_rig.canonical_skeleton), skeleton=chicken_rig.skeleton)
         _assert_held(apps.held_errors(back, clip, np.ones((clip.num_frames, clip.num_joints), bool)))
     # Anchored at frame 0, the frame is the training canonicalisation's.
-    tf, ref = apps.clip_frame(chicken_rig, clip, 0), motion.canonicalize(clip, chicken_rig.facing).transform
+    tf, ref = apps.clip_frame(animator, chicken_rig, clip, 0), motion.canonicalize(clip, chicken_rig.facing).transform
     assert abs(tf.yaw - ref.yaw) < 1e-12 and np.allclose(tf.translation, ref.translation)
 
 

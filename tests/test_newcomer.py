@@ -104,12 +104,12 @@ def test_a_converted_file_damaged_inside_names_the_file(converted, tmp_path):
         load(bad)
 
 
-def test_is_converted_says_no_to_a_damaged_file_instead_of_raising(tmp_path, converted):
-    from unimate_jax.cli.common import is_converted
+def test_model_family_says_paper_of_a_damaged_file_instead_of_raising(tmp_path, converted):
+    from unimate_jax.cli.common import model_family
 
-    assert is_converted(converted)
-    assert not is_converted(_truncated(converted, tmp_path / "cut.npz"))
-    assert not is_converted(_truncated(DEFAULT_MODEL, tmp_path / "cut2.npz", 1_000_000))
+    assert model_family(converted) == "released"
+    assert model_family(_truncated(converted, tmp_path / "cut.npz")) == "paper"
+    assert model_family(_truncated(DEFAULT_MODEL, tmp_path / "cut2.npz", 1_000_000)) == "paper"
 
 
 def test_an_npz_without_meta_and_an_npy_are_not_model_files(tmp_path):

@@ -174,7 +174,7 @@ def test_face_flag_makes_a_rig_without_a_facing_pair_work(workspace, tmp_path):
     ("narrow", "is 512 wide; the converted model takes 768"),
     ("no_encoder", "--text-encoder DIR"),
     ("family", "invalid choice"),
-    ("window", "--single-window is not supported"),
+    ("window", "released models generate 60 frames"),
 ])
 def test_bad_input_is_one_error_line_and_writes_nothing(workspace, tmp_path, capsys, monkeypatch,
                                                         case, match):
@@ -254,7 +254,8 @@ def _same_rotations(a, b, atol=1e-4):
 
 
 def test_inbetween_and_edit_hold_the_known_values(workspace, tmp_path, capsys):
-    """The official replacement Euler: held frames / joints come back as the source's."""
+    """The applications of the bundled model with a converted one (the official replacement
+    Euler under them): held frames / joints come back as the source's."""
     model = str(workspace["models"]["mixamo_f60"])
     rig = str(workspace["rig7"])
     motion = write_bvh(tmp_path.parent / f"{tmp_path.name}_motion.bvh", _JOINTS_7, frames=75)
@@ -267,7 +268,7 @@ def test_inbetween_and_edit_hold_the_known_values(workspace, tmp_path, capsys):
     assert cli.main(["inbetween", "--asset", rig, "--from", str(motion), "--at", "5,35",
                      "--prompt", "walk", "--out", str(out), *common]) == 0, capsys.readouterr().err
     got = io.load(out).animations[0]
-    assert got.num_frames == 60
+    assert got.num_frames == 31                     # frames 5..35 of the source, as for ours
     for held, source in ((0, 5), (30, 35)):
         assert _same_rotations(got.rotations[held, inner], src.rotations[source, inner])
     assert not _same_rotations(got.rotations[15, inner], src.rotations[20, inner], atol=1e-2)
@@ -282,32 +283,43 @@ def test_inbetween_and_edit_hold_the_known_values(workspace, tmp_path, capsys):
     assert not _same_rotations(got.rotations[30, inner], identity, atol=1e-2)
 
     out = tmp_path / "edit.bvh"
-    assert cli.main(["edit", "--asset", rig, "--motion", str(motion), "--joints", "RightFoot",
+    assert cli.main(["edit", "--asset", rig, "--motion", str(motion), "--joints", "RightUpLeg",
                      "--start", "3", "--prompt", "wave", "--out", str(out), "--foot-lock",
                      *common]) == 0
     assert "foot lock edit.bvh" in capsys.readouterr().out
     got = io.load(out).animations[0]
-    # RightFoot's slot carries RightUpLeg's rotation (resampled); Spine's and LeftUpLeg's come
-    # from held slots (Head, LeftFoot) on every frame.
+    assert got.num_frames == 72                     # --start 3 to the end: two windows
+    # RightUpLeg's rotation (in RightFoot's slot, official layout) is resampled; Spine's and
+    # LeftUpLeg's come from held slots (Head, LeftFoot) on every frame.
     kept = [names.index("Spine"), names.index("LeftUpLeg")]
-    assert _same_rotations(got.rotations[:, kept], src.rotations[3:63, kept])
+    assert _same_rotations(got.rotations[:, kept], src.rotations[3:75, kept])
     moved = names.index("RightUpLeg")
-    assert not _same_rotations(got.rotations[:, moved], src.rotations[3:63, moved], atol=1e-2)
+    assert not _same_rotations(got.rotations[:, moved], src.rotations[3:75, moved], atol=1e-2)
 
 
-def test_held_window_must_fit_the_60_frames(workspace, tmp_path, capsys):
+def test_one_window_is_at_most_60_frames(workspace, tmp_path, capsys):
+    """--single-window asks for one window: the released models generate 60 frames, so longer
+    is one error line before any work; without it, longer clips run in windows."""
     model = str(workspace["models"]["mixamo_f60"])
     rig = str(workspace["rig7"])
-    common = ["--checkpoint", model, "--text-encoder", str(workspace["t5"])]
-    for argv, match in (
-            (["inbetween", "--asset", rig, "--from", "rest", "--at", "0,60", "--prompt", "walk",
-              "--out", str(tmp_path / "a.bvh")], "released models generate 60"),
-            (["edit", "--asset", rig, "--motion", rig, "--joints", "Head", "--prompt", "wave",
-              "--out", str(tmp_path / "b.bvh")], "60-frame window")):
+    common = ["--checkpoint", model, "--text-encoder", str(workspace["t5"]), "--steps", "4"]
+    for argv in (["inbetween", "--asset", rig, "--from", "rest", "--at", "0,60", "--prompt",
+                  "walk", "--single-window", "--out", str(tmp_path / "a.bvh")],
+                 ["animate", "--asset", rig, "--frames", "90", "--single-window", "--prompt",
+                  "walk", "--out", str(tmp_path / "b.bvh")]):
         assert cli.main(argv + common) == 2
         err = capsys.readouterr().err.strip().splitlines()
-        assert len(err) == 1 and match in err[0], err
+        assert len(err) == 1 and "released models generate 60 frames" in err[0], err
     assert list(tmp_path.iterdir()) == []
+    out = tmp_path / "long.bvh"
+    assert cli.main(["inbetween", "--asset", rig, "--from", "rest", "--at", "0,70", "--prompt",
+                     "walk", "--out", str(out)] + common) == 0
+    printed = capsys.readouterr().out
+    assert "71 frames: 2 chained windows of 60" in printed
+    got = io.load(out).animations[0]
+    assert got.num_frames == 71
+    identity = np.broadcast_to([1.0, 0, 0, 0], got.rotations[0].shape)
+    assert _same_rotations(got.rotations[0], identity) and _same_rotations(got.rotations[70], identity)
 
 
 def test_dopri5_solver_runs_the_official_adaptive_sampler(workspace, tmp_path, capsys):
@@ -335,48 +347,53 @@ def test_dopri5_solver_runs_the_official_adaptive_sampler(workspace, tmp_path, c
     assert np.abs(a - b).max() > 1e-4
 
 
-def test_unrealign_inverts_the_official_realignment():
-    from unimate_jax import rotations as rot
-    from unimate_jax.applications.converted import unrealign
-    from unimate_jax.official.representation import realign
-
-    rng = np.random.default_rng(0)
-    parents = np.array([0, 0, 0, 1, 2, 3])
-    clip = rng.normal(size=(7, 6, 12))
-    yaw = rot.yaw_quat(rng.uniform(-np.pi, np.pi, 7))
-    clip[:, 0, 3:9] = rot.quat_to_rot6d(yaw)              # the facing slot: a turn about +Y
-    clip[:, 1:, 3:9] = rot.matrix_to_rot6d(rot.rot6d_to_matrix(clip[:, 1:, 3:9]))
-    back = unrealign(realign(clip, parents), parents, rot.rot6d_to_matrix(clip[0, 0, 3:9]))
-    assert np.abs(back - clip).max() < 1e-12
-
-
-def test_chain_and_long_clips_continue_the_clip_so_far(workspace, tmp_path, capsys):
-    """Expansion and --frames > 60 with a converted model: window 1 is the single-window clip,
-    every later window holds (the official replacement Euler) the clip's frames it overlaps."""
+def test_held_values_come_back_through_the_anchored_codec(workspace):
+    """The released family's codec under the applications: a clip's frames 10..59 held in the
+    frame anchored at its frame 10 (`clip_frame`, `known_features`) come back where they were
+    in the asset's frame (rotations and root path), through the replacement Euler and the
+    anchored decoder; an anchored encoding of the whole clip equals the official one."""
     from unimate_jax import official
-    from unimate_jax import rotations as rot
-    from unimate_jax.applications.converted import long_features
+    from unimate_jax.applications.frames import frame_range
+    from unimate_jax.family.request import Request
     from unimate_jax.inference import Animator
     from unimate_jax.official.released import ReleasedFamily
+    from unimate_jax.official.representation import encode
     from unimate_jax.official.text import FlanT5
 
     model = official.load(workspace["models"]["mixamo_f60"])
-    animator = Animator(ReleasedFamily(model, FlanT5.load(str(workspace["t5"]), width=WIDTH)))
+    family = ReleasedFamily(model, FlanT5.load(str(workspace["t5"]), width=WIDTH))
+    animator = Animator(family)
     prepared = animator.prepare(workspace["rig7"])
-    (c,), (w0, w1) = long_features(animator, prepared, [(["walk", "run"], 0)], [0, 50], steps=8)
-    assert c.shape == (110, 7, 12)
-    np.testing.assert_array_equal(c[:60], w0[0])
-    np.testing.assert_array_equal(c[60:], w1[0][10:])
-    # The held frames come back in the clip's frame: positions and velocities as they were,
-    # rotations as the same matrices (the random model's 6D rows are not orthonormal, the
-    # realignment makes them so).
-    held, before = w1[0][:10], c[50:60]
-    tol = 2e-5 * np.abs(before).max()
-    np.testing.assert_allclose(held[..., :3], before[..., :3], atol=tol)
-    np.testing.assert_allclose(held[..., 9:], before[..., 9:], atol=tol)
-    np.testing.assert_allclose(rot.rot6d_to_matrix(held[..., 3:9]),
-                               rot.rot6d_to_matrix(before[..., 3:9]), atol=1e-4)
+    source = animator.animate(prepared, "walk", steps=8)[0]
+    rig = prepared.rig
+    # Anchored at frame 0, the features are the official encoding (the last pose aside).
+    feats = family.known_features(prepared, source, family.clip_frame(prepared, source, 0))
+    _, raw = encode(rig, source, 0)
+    official_rows = raw[0].transpose(2, 0, 1)[:59]                        # canonical order
+    mine = feats[:59][:, rig.order]
+    mine[:, 0, [0, 2]] = 0.0                                             # the release's zeros
+    np.testing.assert_allclose(mine, official_rows, atol=1e-9)
+    # Held everywhere in a frame anchored mid-clip, the clip comes back in the asset's frame.
+    part = frame_range(source, 10, 60)
+    anchor = family.clip_frame(prepared, source, 10)
+    known = family.known_features(prepared, part, anchor)
+    req = Request(prepared, "run", 3, 0, 50, known, np.ones((50, rig.num_joints), bool), anchor)
+    (clip,) = animator.generate([req], steps=8)
+    assert clip.num_frames == 50
+    assert _same_rotations(clip.rotations, part.rotations, atol=1e-6)
+    np.testing.assert_allclose(clip.root_positions, part.root_positions, atol=1e-6)
+    # Held at two frames only, the held frames' poses and roots land where they were.
+    mask = np.zeros((50, rig.num_joints), bool)
+    mask[[0, 49]] = True
+    (clip,) = animator.generate([Request(prepared, "run", 3, 0, 50, known, mask, anchor)], steps=8)
+    assert _same_rotations(clip.rotations[[0, 49]], part.rotations[[0, 49]], atol=1e-6)
+    np.testing.assert_allclose(clip.root_positions[[0, 49]], part.root_positions[[0, 49]], atol=1e-6)
+    assert np.abs(clip.rotations[1:49] - part.rotations[1:49]).max() > 1e-3   # generated between
 
+
+def test_chain_and_long_clips_continue_the_clip_so_far(workspace, tmp_path, capsys):
+    """Expansion and --frames > 60 with a converted model, through the same applications as the
+    bundled model: window 1 is the single-window clip of the same seed."""
     rig, model_path = str(workspace["rig7"]), str(workspace["models"]["mixamo_f60"])
     common = ["--asset", rig, "--checkpoint", model_path, "--steps", "8", "--text-encoder",
               str(workspace["t5"])]
@@ -385,7 +402,8 @@ def test_chain_and_long_clips_continue_the_clip_so_far(workspace, tmp_path, caps
     chained = tmp_path / "chain.bvh"
     assert cli.main(["animate", *common, "--prompt", "walk", "--prompt", "run", "--chain",
                      "--overlap", "10", "--blend", "5", "--out", str(chained)]) == 0
-    assert "110 frames: 2 chained windows of 60" in capsys.readouterr().out
+    assert "chain: 2 segments of 60 frames, 10 held at each join (then 5 blended), 110 frames" \
+        in capsys.readouterr().out
     a, b = io.load(one).animations[0], io.load(chained).animations[0]
     assert b.num_frames == 110
     # Frames before the seam are window 1, i.e. the single-window clip of the same seed.

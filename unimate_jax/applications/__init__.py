@@ -16,9 +16,10 @@
     # text-mediated transfer: one prompt, many rigs, one sampler call per joint bucket
     per_rig = apps.transfer(animator, ["a.glb", "b.bvh"], apps.caption_of("src.bvh"))
 
-How held poses are re-expressed in each clip's canonical frame: `applications.frames`; how long
-clips are split into windows and joined: `applications.windows` (with a converted released
-model: `applications.converted`, in the release's feature space).
+Every application runs on either model family (the bundled model, a converted released model):
+held poses are re-expressed in each clip's frame by the animator's family (`applications.frames`
+asks `family.clip_frame` / `family.known_features`); how long clips are split into windows and
+joined: `applications.windows`.
 Joint groups for editing: `unimate_jax.joint_groups`. Command line: `unimate inbetween`,
 `unimate edit`, `unimate transfer`, and `unimate animate --keyframes-from/--at` and `--chain`
 (`unimate_jax.cli.applications`).
@@ -27,8 +28,8 @@ from unimate_jax.applications.editing import edit, edit_plan, selected_joints
 from unimate_jax.applications.expansion import (JOIN_BAR, chain, chain_segments, default_overlap,
                                                 join_frames, join_report)
 from unimate_jax.applications.frames import (ApplicationError, clip_frame, held_errors,
-                                             known_features, load_motion, match_rig, rest_clip,
-                                             to_canonical)
+                                             known_features, load_motion, match_rig, rest_clip)
+from unimate_jax.family.frames import to_canonical
 from unimate_jax.applications.keyframes import (REST, inbetween, inbetween_plan, keyframe_plan,
                                                 keyframes, parse_frames)
 from unimate_jax.applications.plan import Plan

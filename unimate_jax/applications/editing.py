@@ -22,7 +22,6 @@ from unimate_jax.applications.inputs import check_samples, clip_length, prepared
 from unimate_jax.applications.plan import Plan
 from unimate_jax.applications.windows import windowed_plan
 from unimate_jax.family.request import Request
-from unimate_jax.post import rig_ground_level
 
 
 def selected_joints(rig, joints) -> tuple[int, ...]:
@@ -65,8 +64,8 @@ def edit_plan(animator, rig, motion, joints, prompts, *, start: int = 0, frames:
         raise ApplicationError("no joints selected to edit")
     mask = np.ones((t, rig.num_joints), bool)
     mask[:, list(chosen)] = False
-    transform = clip_frame(rig, window, 0)
-    ground = rig_ground_level(rig, src)  # the edited clip stands where the --motion clip stands
+    transform = clip_frame(animator, rig, window, 0)
+    ground = animator.family.ground_level(rig, src)  # the edited clip stands where the --motion clip stands
     if t > animator.window and not single_window:
         w = animator.window
         # Velocities of the first window's last frame from the source's next frame.

@@ -29,7 +29,7 @@ from unimate_jax.animation import Animation
 from unimate_jax.applications.frames import ApplicationError, clip_frame, known_features
 from unimate_jax.applications.inputs import check_samples, prepared_rig
 from unimate_jax.family.request import Request
-from unimate_jax.post import FootLockReport, raise_out_of_floor, rig_ground_level
+from unimate_jax.post import FootLockReport
 
 
 def default_overlap(frames: int) -> int:
@@ -114,7 +114,7 @@ def chain_segments(animator, asset, prompts, *, frames: int | None = None, overl
         reqs = []
         for s, prev in enumerate(segs):
             # The new segment's frame: the first overlap pose at the origin, facing +z.
-            transform = clip_frame(rig, prev, t - k)
+            transform = clip_frame(animator, rig, prev, t - k)
             known = np.zeros((t, rig.num_joints, 12))
             known[:k] = known_features(animator, rig, prev, transform)[t - k:]
             reqs.append(Request(rig, prompt, seed + i, s, t, known, mask, transform))
@@ -177,29 +177,25 @@ def blend_join(segment: Animation, start: int, frames: int, before=None, hold=No
 
 
 def unsink(animator, request, clip: Animation, frames, hold_root) -> Animation:
-    """`clip` (the decoded clip of `request`) with its `frames` (the ones `blend_join` eased)
-    raised out of the floor the request was grounded on: the blend moves the root towards the
-    held motion's continuation, which can dip below it. `hold_root`: (T,) bool, frames whose
-    root is held (never moved). A no-op when the animator does not clamp to the ground."""
-    if not animator.ground_clamp or not len(frames):
-        return clip
-    rig = request.rig
-    level = rig_ground_level(rig) if request.ground is None else request.ground
-    return raise_out_of_floor(clip, level, request.frame or rig.canonical.transform, frames,
-                              hold_root)
+    """The blended frames raised out of the floor the window was grounded on (the blend moves the
+    root towards the held motion's continuation, which can dip below it): the family's rule."""
+    return animator.family.raise_blend(request, clip, frames, hold_root)
 
 
 class SamplerCalls:
-    """Pools what several `animator.generate` calls report (`timings` summed, the foot-lock
-    reports combined per sample) and hands the pool back to the animator at `finish`."""
+    """Pools what several `animator.generate` calls report (`timings` summed, solver evaluations
+    listed, the foot-lock reports combined per sample) and hands the pool back to the animator at
+    `finish`."""
 
     def __init__(self, animator):
-        self.animator, self.timings, self.locks = animator, {}, None
+        self.animator, self.timings, self.locks, self.evaluations = animator, {}, None, []
 
     def add(self) -> None:
-        """Takes in the last call's `timings` and `last_foot_lock` (one report per sample)."""
+        """Takes in the last call's `timings`, `last_evaluations` and `last_foot_lock` (one report
+        per sample)."""
         for key, v in self.animator.timings.items():
             self.timings[key] = self.timings.get(key, 0.0) + v
+        self.evaluations += self.animator.last_evaluations
         reports = self.animator.last_foot_lock
         if self.locks is None:
             self.locks = [[r] for r in reports]
@@ -209,6 +205,7 @@ class SamplerCalls:
 
     def finish(self) -> None:
         self.animator.timings = self.timings
+        self.animator.last_evaluations = self.evaluations
         if self.locks:
             self.animator.last_foot_lock = [FootLockReport.combine(lk) for lk in self.locks]
 

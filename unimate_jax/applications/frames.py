@@ -1,17 +1,12 @@
-"""Re-expressing a motion in a generated clip's canonical frame: what every application holds.
+"""What every application holds, and where: the family's frames, and the motions held.
 
-The model generates in a canonical frame: y up, lengths in units of the topology diameter, and
-(as in training) the clip's first root over the origin with its first facing along +z. That
-frame is a similarity of the asset's frame, a `motion.CanonicalTransform`
-    p_canon = Y(yaw) (scale * G p_asset) + translation
-whose up rotation G and scale are the rig's (`rig.canonical.transform`: the decoder uses the
-rig's canonical skeleton), and whose yaw and translation place one chosen pose of the asset's
-frame at the origin facing +z (`clip_frame`). A held pose is mapped into that frame exactly as
-`canonicalize` maps a training clip (`to_canonical`: rotations conjugated by G, root rotation
-pre-multiplied by the yaw, root path through the similarity), encoded (`motion.encode`) and
-normalised; the Animator decodes the clip and maps it back with the same transform
-(`Canonical.to_source`), which is the exact inverse, so a held pose lands where it was in the
-asset's frame (to float64 rounding) whatever frame of the source it came from.
+The model generates in a canonical frame anchored at one pose (the clip's first root over the
+origin, its facing along +z): `clip_frame` asks the animator's family for the frame anchored at
+a frame of a clip, `known_features` for a clip's features in such a frame (the paper family:
+`family.frames`, a similarity of the asset's frame; the released family:
+`official.representation.clip_anchor`, the official canonical frame anchored at a pose). The
+family's decoder maps a generated clip back through the request's frame, so a held pose lands
+where it was in the asset's frame, whatever frame of the source it came from.
 
 Anchors: keyframes and in-betweening anchor at the source frame that plays at the clip's frame 0
 (the source's own canonical frame when the clip is time-aligned with it), editing at the first
@@ -20,53 +15,19 @@ root position and facing carry over), the rest pose at the rig's rest frame.
 """
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from unimate_jax import io, kinematics, motion
 from unimate_jax import rotations as rot
+from unimate_jax.family.frames import FPS
 from unimate_jax.animation import Animation
 from unimate_jax.errors import UnimateError
 from unimate_jax.skeleton import Skeleton
 
-FPS = 30.0
-_DEGENERATE = 1e-9  # squared xz length below which a facing vector has no direction (as motion)
 
 
 class ApplicationError(UnimateError, ValueError):
     """Bad input to an application: keyframes outside the clip, a motion of another rig, ..."""
-
-
-def _yaw_matrix(angle: float) -> np.ndarray:
-    c, s = math.cos(angle), math.sin(angle)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-
-
-def to_canonical(rig, clip: Animation, transform) -> Animation:
-    """A source-frame clip on the rig (30 fps) as a clip on `rig.canonical_skeleton` in the frame
-    `transform`; `Canonical(out, transform, ...).to_source(out, skeleton=rig.skeleton)` inverts it."""
-    if abs(float(clip.fps) - FPS) > 1e-9 * FPS:
-        raise ApplicationError(f"to_canonical takes a {FPS:g} fps clip, got {clip.fps:g} (resample first)")
-    gq = rot.matrix_to_quat(transform.up)
-    rots = rot.quat_mul(rot.quat_mul(gq, clip.rotations), rot.quat_conj(gq))
-    rots[:, 0] = rot.quat_mul(rot.yaw_quat(np.asarray(transform.yaw)), rots[:, 0])
-    return Animation(rig.canonical_skeleton, rot.quat_standardize(rots),
-                     transform.apply(clip.root_positions), FPS, None, clip.name)
-
-
-def clip_frame(rig, clip: Animation, frame: int = 0):
-    """The canonical frame in which `clip` (source frame, 30 fps) has, at `frame`, its root at
-    x = z = 0 and its facing (the rig's facing pair) along +z: `canonicalize`'s construction
-    (no yaw for rigs without a facing pair), with the rig's up axis and scale."""
-    base = rig.canonical.transform
-    plain = motion.CanonicalTransform(base.up, base.scale, 0.0, np.zeros(3))
-    one = to_canonical(rig, frame_range(clip, frame, frame + 1), plain)
-    _, pos = kinematics.world_transforms(one)
-    f = motion.pair_direction(pos[0], rig.facing)
-    yaw = 0.0 if float(f @ f) < _DEGENERATE else -math.atan2(f[0], f[2])
-    root = _yaw_matrix(yaw) @ one.root_positions[0]
-    return motion.CanonicalTransform(base.up, base.scale, yaw, np.array([-root[0], 0.0, -root[2]]))
 
 
 def frame_range(clip: Animation, start: int, stop: int) -> Animation:
@@ -76,11 +37,15 @@ def frame_range(clip: Animation, start: int, stop: int) -> Animation:
                         root_positions=clip.root_positions[start:stop], local_translations=None)
 
 
-def known_features(animator, rig, clip: Animation, transform) -> np.ndarray:
-    """(T, J, 12) float64 normalised features of a source-frame clip in the frame `transform`
-    (what `Request.known` holds)."""
-    canon = to_canonical(rig, clip, transform)
-    return animator.stats.normalize(motion.encode(canon, rig.facing, canonical=False))
+def known_features(animator, rig, clip: Animation, frame) -> np.ndarray:
+    """(T, J, 12) features of a source-frame clip in `frame` (a `clip_frame`), in the layout of
+    the animator's family (`Request.known`): the family's own codec."""
+    return animator.family.known_features(rig, clip, frame)
+
+
+def clip_frame(animator, rig, clip: Animation, frame: int = 0):
+    """The family's frame anchored at `clip`'s frame `frame` (root at the origin, facing +z)."""
+    return animator.family.clip_frame(rig, clip, frame)
 
 
 def rest_clip(rig, frames: int) -> Animation:
@@ -150,8 +115,9 @@ def match_rig(rig, clip: Animation, what: str = "motion") -> Animation:
     return Animation(skel, clip.rotations[:, perm], clip.root_positions, FPS, None, clip.name)
 
 
-def held_errors(clip: Animation, reference: Animation, mask) -> dict:
-    """How exactly `clip` holds `reference` (same rig, same frames) where `mask` (T, J) is set.
+def held_errors(clip: Animation, reference: Animation, mask, rotations=None) -> dict:
+    """How exactly `clip` holds `reference` (same rig, same frames) where `mask` (T, J) is set;
+    rotations: optional (J,) bool, the joints whose rotations count (default all).
 
     Returns a dict of floats: `rotation` (max geodesic angle in radians over held entries),
     `root` (max root distance over frames whose root is held), `position` (max world-position
@@ -172,7 +138,8 @@ def held_errors(clip: Animation, reference: Animation, mask) -> dict:
     dist = np.linalg.norm(pa - pb, axis=-1)
     root = np.linalg.norm(clip.root_positions - ref.root_positions, axis=-1)
     size = max(clip.skeleton.diameter(), 1e-12)
-    out = {"rotation": float(angle[mask].max(initial=0.0)),
+    rot_mask = mask if rotations is None else mask & np.asarray(rotations, bool)[None]
+    out = {"rotation": float(angle[rot_mask].max(initial=0.0)),
            "root": float(root[mask[:, 0]].max(initial=0.0)),
            "position": float(dist[full].max(initial=0.0))}
     out.update(root_rel=out["root"] / size, position_rel=out["position"] / size)

@@ -4,13 +4,12 @@ these, so a bad argument reads the same whichever application it was given to)."
 from __future__ import annotations
 
 from unimate_jax.applications.frames import ApplicationError
-from unimate_jax.family.request import Rig
 
 
-def prepared_rig(animator, asset) -> Rig:
-    """`asset` as a prepared `Rig`: returned as it is when it already is one, else
-    `animator.prepare(asset)` (a path, an `io.RiggedAsset` or a `Skeleton`)."""
-    return asset if isinstance(asset, Rig) else animator.prepare(asset)
+def prepared_rig(animator, asset):
+    """`asset` as the family's prepared rig: returned as it is when it already is one (it has a
+    joint `bucket`), else `animator.prepare(asset)` (a path, an `io.RiggedAsset`, ...)."""
+    return asset if hasattr(asset, "bucket") and hasattr(asset, "skeleton") else animator.prepare(asset)
 
 
 def prompt_list(prompts) -> list[str]:

@@ -24,7 +24,6 @@ from unimate_jax.applications.inputs import check_samples, clip_length, prepared
 from unimate_jax.applications.plan import Plan
 from unimate_jax.applications.windows import windowed_plan
 from unimate_jax.family.request import Request
-from unimate_jax.post import rig_ground_level
 
 REST = "rest"
 _RANGE = re.compile(r"^(\d+):(\d+)$")
@@ -79,7 +78,7 @@ def keyframe_plan(animator, rig, prompts, source, at, *, to: Sequence[int] | Non
         raise ApplicationError(f"keyframe {bad[0]} is outside the {t}-frame clip (frames 0..{t - 1}); "
                                "give more frames or other indices")
     if source is None or (isinstance(source, str) and source == REST):
-        src, transform, ground = rest_clip(rig, max(at) + 1), rig.canonical.transform, None
+        src, transform, ground = rest_clip(rig, max(at) + 1), animator.family.rest_frame(rig), None
     else:
         src = match_rig(rig, load_motion(source, clip, "keyframes"), "keyframe source")
         bad = [a for a in at if not 0 <= a < src.num_frames]
@@ -87,8 +86,8 @@ def keyframe_plan(animator, rig, prompts, source, at, *, to: Sequence[int] | Non
             raise ApplicationError(f"keyframe {bad[0]} is outside the source motion's "
                                    f"{src.num_frames} frames (0..{src.num_frames - 1} at 30 fps)")
         anchor = min(max(at[0] - to[0], 0), src.num_frames - 1)  # the source frame at clip frame 0
-        transform = clip_frame(rig, src, anchor)
-        ground = rig_ground_level(rig, src)  # held poses stand where the source clip stands
+        transform = clip_frame(animator, rig, src, anchor)
+        ground = animator.family.ground_level(rig, src)  # held poses stand where the source clip stands
     feats = known_features(animator, rig, src, transform)
     j = rig.num_joints
     known = np.zeros((t, j, 12))

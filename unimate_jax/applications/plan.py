@@ -52,8 +52,10 @@ class Plan:
         return [a + self.window for a in self.starts[:-1]]
 
     def errors(self, clips) -> list[dict]:
-        """`frames.held_errors` of each generated clip against the held poses."""
-        return [held_errors(c, self.reference, self.mask) for c in clips]
+        """`frames.held_errors` of each generated clip against the held poses (rotations of the
+        joints the family's features carry, `rig.rotation_joints`)."""
+        rotations = self.requests[0].rig.rotation_joints
+        return [held_errors(c, self.reference, self.mask, rotations) for c in clips]
 
     def run(self, animator, steps=None, cfg=None) -> list:
         """The plan's clips, in request order: one `animator.generate` call, or `run_windows`."""
@@ -94,7 +96,7 @@ def run_windows(animator, plan: Plan, *, steps=None, cfg=None) -> list[Animation
         mask[:k] = True  # the overlap, every joint
         window = []
         for r, clip in zip(reqs, clips):
-            transform = clip_frame(rig, clip, s)
+            transform = clip_frame(animator, rig, clip, s)
             known = np.zeros((t, rig.num_joints, 12))
             known[:k] = known_features(animator, rig, frame_range(clip, s, end), transform)
             known[k:] = _source_features(animator, rig, plan, transform, end, s + t)

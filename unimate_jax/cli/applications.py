@@ -20,9 +20,8 @@ import time
 
 from unimate_jax import applications as apps
 from unimate_jax import io, joint_groups
-from unimate_jax.cli.common import (CommandError, check_input, check_official_args, check_output,
-                                    check_preview, common_args, is_converted, load_animator,
-                                    load_official, official_times, output_paths, positive,
+from unimate_jax.cli.common import (CommandError, check_input, check_output, check_preview,
+                                    common_args, load_animator, output_paths, positive,
                                     print_foot_lock, print_times, sampling_times)
 from unimate_jax.motion import resample
 from unimate_jax.preview import render_preview
@@ -65,14 +64,18 @@ def _load(args_asset):
     return src, asset, source_file
 
 
-def _describe_rig(rig, asset, src, animator) -> None:
-    skel, fp, mf = rig.skeleton, rig.facing, animator.model_file
-    pair = ("none (rest facing kept)" if fp.right is None else
-            f"{skel.names[fp.right]!r} / {skel.names[fp.left]!r} ({fp.source})")
-    print(f"asset: {src} ({skel.num_joints} joints, joint bucket {rig.bucket}, "
-          f"{len(asset.vertices)} vertices)")
-    print(f"facing pair: {pair}")
-    print(f"checkpoint: {mf.source} (step {mf.step}, {mf.param_count:,} params)")
+def describe_rig(rig, asset, src, animator) -> None:
+    """The asset, facing-pair and checkpoint lines of a generating command (the family's words)."""
+    family = animator.family
+    print(f"asset: {src} ({family.rig_summary(rig)}, {len(asset.vertices)} vertices)")
+    print(f"facing pair: {family.facing_summary(rig)}")
+    print(f"checkpoint: {family.model_summary()}")
+
+
+def _rig_check(asset, src) -> tuple:
+    """(skeleton, fps, label): what `load_animator` checks a rig against before the text encoder
+    loads (the released family's capacity, facing and normalization)."""
+    return asset.skeleton, asset.animations[0].fps if asset.animations else 30.0, str(src)
 
 
 def _print_held(plan, clips) -> None:
@@ -282,8 +285,6 @@ def inbetween_main(argv=None) -> int:
     at = apps.parse_frames(args.at)
     if len(at) < 2:
         raise CommandError(f"--at {args.at}: in-betweening needs a start and an end frame")
-    if is_converted(args.checkpoint):
-        return _held_converted(args, prompts, paths, previews, "inbetween", at=at)
     timings = {}
     t0 = time.perf_counter()
     src, asset, source_file = _load(args.asset)
@@ -296,14 +297,14 @@ def inbetween_main(argv=None) -> int:
             raise CommandError(f"--at {bad[0]} is outside {args.source} ({source.num_frames} "
                                f"frames at 30 fps: 0..{source.num_frames - 1})")
     timings["load"] = time.perf_counter() - t0
-    animator, timings["imports"], timings["checkpoint"] = load_animator(args)
+    animator, timings["imports"], timings["checkpoint"] = load_animator(args, [_rig_check(asset, src)])
     set_progress(animator, args, t0)
     if args.single_window:
         animator.check_frames(at[-1] - at[0] + 1)
     t1 = time.perf_counter()
     rig = animator.prepare(asset)
     timings["rig"] = time.perf_counter() - t1
-    _describe_rig(rig, asset, src, animator)
+    describe_rig(rig, asset, src, animator)
     plan = apps.inbetween_plan(animator, rig, prompts, source, at, seed=args.seed, samples=args.samples,
                                single_window=args.single_window, overlap=args.overlap,
                                blend=args.blend)
@@ -350,8 +351,6 @@ def edit_main(argv=None) -> int:
     out = check_output(pathlib.Path(args.out))
     n = len(prompts) * args.samples
     paths, previews = output_paths(out, n), check_preview(args.preview, n)
-    if is_converted(args.checkpoint):
-        return _held_converted(args, prompts, paths, previews, "edit")
     timings = {}
     t0 = time.perf_counter()
     src, asset, source_file = _load(args.asset)
@@ -366,14 +365,14 @@ def edit_main(argv=None) -> int:
                            f"{motion.num_frames} frames of {args.motion}")
     chosen = joint_groups.resolve_joints(asset.skeleton, args.joints)
     timings["load"] = time.perf_counter() - t0
-    animator, timings["imports"], timings["checkpoint"] = load_animator(args)
+    animator, timings["imports"], timings["checkpoint"] = load_animator(args, [_rig_check(asset, src)])
     set_progress(animator, args, t0)
     if args.single_window:
         animator.check_frames(frames)
     t1 = time.perf_counter()
     rig = animator.prepare(asset)
     timings["rig"] = time.perf_counter() - t1
-    _describe_rig(rig, asset, src, animator)
+    describe_rig(rig, asset, src, animator)
     names = [rig.skeleton.names[j] for j in chosen]
     print(f"editing {len(chosen)} of {rig.num_joints} joints ({args.joints}): "
           + ", ".join(names[:8]) + (", ..." if len(names) > 8 else "")
@@ -442,42 +441,23 @@ def transfer_main(argv=None) -> int:
     if motion_path is not None and preview is not None:
         source_clip = apps.load_motion(motion_path, None, "motion")
     timings["load"] = time.perf_counter() - t0
-    converted = is_converted(args.checkpoint)
-    if converted:  # a converted released model (`official.released`): one slot count, one sampler
-        check_official_args(args)
-        animator, timings["imports"], timings["checkpoint"] = load_official(
-            args, [(a.skeleton, a.animations[0].fps if a.animations else 30.0, s)
-                   for (a, _), s in zip(loaded, srcs)])
-    else:
-        animator, timings["imports"], timings["checkpoint"] = load_animator(args)
-        set_progress(animator, args, t0)
+    animator, timings["imports"], timings["checkpoint"] = load_animator(
+        args, [_rig_check(a, s) for (a, _), s in zip(loaded, srcs)])
+    set_progress(animator, args, t0)
     frames = animator.check_frames(args.frames)
     t1 = time.perf_counter()
     rigs = [animator.prepare(asset) for asset, _ in loaded]
     timings["rig"] = time.perf_counter() - t1
     print(f"prompt: {prompt!r}" + (f" (caption of {motion_path})" if motion_path else ""))
-    if converted:
-        print(f"checkpoint: {args.checkpoint} (converted {animator.model.family})")
-    else:
-        mf = animator.model_file
-        print(f"checkpoint: {mf.source} (step {mf.step}, {mf.param_count:,} params)")
+    print(f"checkpoint: {animator.family.model_summary()}")
     buckets = {}
     for s, rig in zip(srcs, rigs):
         buckets.setdefault(rig.bucket, []).append(f"{s.name} ({rig.num_joints} joints)")
     for b, members in sorted(buckets.items()):
         print(f"joint bucket {b}: {', '.join(members)} -> one sampler call")
-    if converted:
-        from unimate_jax.family.request import Request
-
-        reqs = [Request(rig, prompt, args.seed, k, frames) for rig in rigs
-                for k in range(args.samples)]
-        clips = animator.generate(reqs, steps=args.steps, cfg=args.cfg, batch_size=len(reqs))
-        per_rig = [clips[i * args.samples:(i + 1) * args.samples] for i in range(len(rigs))]
-        official_times(animator, timings)
-    else:
-        per_rig = apps.transfer(animator, rigs, prompt, frames=frames, seed=args.seed,
-                                samples=args.samples, steps=args.steps, cfg=args.cfg)
-        sampling_times(animator, timings)
+    per_rig = apps.transfer(animator, rigs, prompt, frames=frames, seed=args.seed,
+                            samples=args.samples, steps=args.steps, cfg=args.cfg)
+    sampling_times(animator, timings)
     print_foot_lock(animator.last_foot_lock, [p.name for files in paths for p in files],
                     [s.name for s in srcs for _ in range(args.samples)])
     out.mkdir(parents=True, exist_ok=True)
@@ -508,66 +488,4 @@ def transfer_main(argv=None) -> int:
             print(f"wrote {path}")
     if preview is not None:
         print(f"wrote {preview}")
-    return 0
-
-
-# ------------------------------------------------- in-betweening / editing with a converted model
-def _held_converted(args, prompts, paths, previews, mode: str, at=None) -> int:
-    """`unimate inbetween` / `edit` with a converted released model: the official
-    replacement-style Euler (`official.released.ReleasedFamily.held_requests`) over the
-    model's 60-frame window. inbetween: the source's 60-frame window from the first --at frame,
-    whole frames held at a_i - a_0; edit: every joint but the chosen ones held on all frames."""
-    from unimate_jax.official.rig import frame_step   # (imports JAX: only on this path)
-
-    check_official_args(args)
-    timings = {}
-    t0 = time.perf_counter()
-    src, asset, source_file = _load(args.asset)
-    _bvh_note(paths[0], src)
-    if mode == "inbetween":
-        span = [a - at[0] for a in at]
-        if span[-1] >= 60:
-            raise CommandError(f"--at {args.at}: the held frames span {span[-1] + 1} frames; the "
-                               "released models generate 60 (0..59)")
-        motion = (None if args.source == REST
-                  else load_source_motion(args.source, asset, args.clip, "--from"))
-        start, what = at[0], args.source
-    else:
-        motion = load_source_motion(args.motion, asset, args.clip, "--motion")
-        chosen = set(joint_groups.resolve_joints(asset.skeleton, args.joints))
-        start, what = args.start, args.motion
-    if motion is not None:
-        _, stride = frame_step(motion.fps)
-        feats = (motion.num_frames + stride - 1) // stride - 1   # feature frames at the model rate
-        if start + 60 > feats:
-            raise CommandError(f"{what}: the released models hold a 60-frame window; frames "
-                               f"{start}..{start + 59} need {start + 61} poses, it has "
-                               f"{motion.num_frames}")
-    fps = asset.animations[0].fps if asset.animations else 30.0
-    timings["load"] = time.perf_counter() - t0
-    animator, timings["imports"], timings["checkpoint"] = load_official(
-        args, [(asset.skeleton, fps, src)])
-    t1 = time.perf_counter()
-    prepared = animator.prepare(asset)
-    if motion is None:
-        known = animator.known_features(prepared, animator.rest_motion(prepared), 0)
-    else:
-        known = animator.known_features(prepared, motion, start)
-    if mode == "inbetween":
-        mask = animator.frame_mask(span)
-        print(f"in-between: frames {list(at)} of {what} held at {span} of 60 frames "
-              f"(converted {animator.model.family})")
-    else:
-        keep = [j for j in range(asset.skeleton.num_joints) if j not in chosen]
-        mask = animator.joint_mask(prepared, keep)
-        print(f"editing {len(chosen)} of {asset.skeleton.num_joints} joints ({args.joints}); "
-              f"frames {start}..{start + 59} (converted {animator.model.family})")
-    timings["rig"] = time.perf_counter() - t1
-    clips = animator.generate(animator.family.held_requests(prepared, prompts, known, mask,
-                                                            seed=args.seed, samples=args.samples),
-                              steps=args.steps, cfg=args.cfg)
-    official_times(animator, timings)
-    print_foot_lock(animator.last_foot_lock, [p.name for p in paths])
-    titles = [pr for pr in prompts for _ in range(args.samples)]
-    _write(paths, clips, asset, source_file, previews, titles, timings, t0, args.replace_animations)
     return 0

@@ -189,10 +189,16 @@ def load_model_file(checkpoint):
     return model_file.resolve(checkpoint)
 
 
-def load_animator(args):
-    """(Animator of --checkpoint with --foot-lock/--precision/--root-trajectory, seconds of the
-    imports, seconds of loading the checkpoint). The sampler compiles in ~1 s, so its
-    executables are cached from 0.2 s on (the default floor is 1 s)."""
+def load_animator(args, skeletons=()):
+    """(Animator of --checkpoint, seconds of the imports, seconds of loading the checkpoint): the
+    family named by the file's own metadata (`model_family`), with --foot-lock, --precision and
+    the family's options (--root-trajectory; converted models: --text-encoder, --normalization,
+    --solver, --face, and `skeletons` (a list, or a function returning one) checked as
+    `load_official` says). The sampler compiles in ~1 s, so its executables are cached from
+    0.2 s on (the default floor is 1 s)."""
+    if model_family(args.checkpoint) == "released":
+        check_official_args(args)
+        return load_official(args, skeletons() if callable(skeletons) else skeletons)
     t0 = time.perf_counter()
     # Imported here, after the arguments and paths are checked (bad input fails before JAX
     # loads), and timed: the `imports` stage of the `time:` line.
@@ -209,11 +215,16 @@ def load_animator(args):
 
 
 def sampling_times(animator, timings: dict) -> None:
-    """The Animator's stage times of its last call into a command's `time:` line."""
+    """The Animator's stage times of its last call into a command's `time:` line, and its
+    solver's evaluation count."""
     for key in ("text", "compile", "sample", "decode"):
         timings[key] = animator.timings.get(key, 0.0)
     if "foot_lock" in animator.timings:
         timings["foot lock"] = animator.timings["foot_lock"]
+    evaluations = [n for n in animator.last_evaluations if n is not None]
+    if evaluations:
+        print(f"solver: {animator.family.solver_name}, {sum(evaluations)} velocity evaluations "
+              f"in {len(evaluations)} sampler call" + ("s" if len(evaluations) > 1 else ""))
 
 
 def print_times(timings: dict, t0: float) -> None:
@@ -247,13 +258,15 @@ def official_args(p: argparse.ArgumentParser, face_help: str = FACE_HELP) -> Non
     g.add_argument("--face", help=face_help)
 
 
-def is_converted(checkpoint) -> bool:
-    """Whether --checkpoint is a converted released model (read with numpy, before JAX)."""
+def model_family(checkpoint) -> str:
+    """The family of --checkpoint's model, from the file's own metadata (read with numpy, before
+    JAX): "released" for a converted released model, else "paper" (the bundled model, a model
+    file, a training workdir)."""
     if checkpoint is None:
-        return False
+        return "paper"
     path = pathlib.Path(checkpoint).expanduser()
     if not path.is_file() or path.suffix.lower() != ".npz":
-        return False
+        return "paper"
     import json
 
     import numpy as np
@@ -262,11 +275,12 @@ def is_converted(checkpoint) -> bool:
     try:
         with np.load(path, allow_pickle=False) as z:
             if "meta" not in z.files:
-                return False
+                return "paper"
             meta = json.loads(bytes(z["meta"]).decode())
     except NPZ_ERRORS:   # not ours to judge: the model loader names a damaged or foreign file
-        return False
-    return isinstance(meta, dict) and str(meta.get("format", "")).startswith("unimate-official-model/")
+        return "paper"
+    fmt = str(meta.get("format", "")) if isinstance(meta, dict) else ""
+    return "released" if fmt.startswith("unimate-official-model/") else "paper"
 
 
 def face_pair(args):
@@ -282,27 +296,15 @@ def face_pair(args):
     return tuple(parts)
 
 
-def check_official_args(args, *, frames: int | None = None) -> None:
-    """Options of our own sampler that a converted model does not take: refused up front.
-
-    frames: the clip length the command makes of the 60-frame windows (animate: any); None:
-    --frames must be 60 (one window per clip)."""
+def check_official_args(args) -> None:
+    """Options of the paper family's decoder that a converted model does not take: refused up
+    front; the text encoder's folder resolved (one error line naming what is missing)."""
     if getattr(args, "root_trajectory", None):
         raise CommandError("--root-trajectory is not supported for converted models (their root "
                            "path is integrated from the velocity channels, as officially)")
-    if frames is None and getattr(args, "frames", None) not in (None, 60):
-        raise CommandError(f"--frames {args.frames}: the released models generate 60 frames "
-                           "(`unimate animate --frames N` chains windows for longer clips)")
     from unimate_jax.official.text import resolve
 
     resolve(getattr(args, "text_encoder", None))   # names what is missing before any work
-
-
-def official_times(animator, timings: dict) -> None:
-    """The converted model's stage seconds (text, sample, decode, foot lock) into `timings`."""
-    for key in ("text", "sample", "decode", "foot_lock"):
-        if key in animator.timings:
-            timings[key.replace("_", " ")] = animator.timings[key]
 
 
 def load_official(args, skeletons=()):

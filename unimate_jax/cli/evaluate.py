@@ -20,7 +20,7 @@ import json
 import pathlib
 
 from unimate_jax.cli import common
-from unimate_jax.cli.common import CommandError, enable_compilation_cache, is_converted, positive
+from unimate_jax.cli.common import CommandError, enable_compilation_cache, model_family, positive
 from unimate_jax.eval import protocol
 from unimate_jax.fileio import atomic_write_text
 
@@ -101,7 +101,7 @@ def main(argv=None) -> int:
     if checkpoint is not None and not checkpoint.exists():
         raise EvaluateError(f"checkpoint not found: {checkpoint}")
     settings = loader = None
-    if checkpoint is not None and is_converted(checkpoint):
+    if checkpoint is not None and model_family(checkpoint) == "released":
         settings, loader = converted_setup(args)
     if args.text_model and not pathlib.Path(args.text_model).is_file():
         raise EvaluateError(f"--text-model not found: {args.text_model}")

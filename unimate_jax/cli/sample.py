@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import pathlib
 
+from unimate_jax import io
 from unimate_jax.cli import common
 from unimate_jax.inference.batch import model_identity, plan, read_pairs, sample_pairs
 
@@ -40,42 +41,31 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
 
     out = common.check_folder(pathlib.Path(args.out))
-    converted = common.is_converted(args.checkpoint)
+    converted = common.model_family(args.checkpoint) == "released"
     # (an empty prompt is a converted model's unconditional input, and an error for ours)
     pairs = read_pairs(pathlib.Path(args.pairs), allow_empty_prompt=converted)
     names = KEY_OPTIONS + (CONVERTED_KEY_OPTIONS if converted else ())
     options = {name: getattr(args, name, None) for name in names}
     model = model_identity(args.checkpoint)
     if converted:
-        load = converted_loader(args, pairs, out, model, options)
-    else:
-        load = lambda: common.load_animator(args)[0]  # noqa: E731
+        common.check_official_args(args)   # the text encoder's folder, before the first line
+
+    def load():
+        # Every asset still to sample is checked against a converted model (joint count,
+        # facing, normalization) before its text encoder loads; rigs of one slot count share
+        # one compiled sampler.
+        return common.load_animator(args, lambda: skeletons(pairs, out, model, options, args))[0]
+
     sample_pairs(load, pairs, out, batch_size=args.batch_size, steps=args.steps, cfg=args.cfg,
                  model=model, options=options)
     return 0
 
 
-def converted_loader(args, pairs, out, model, options):
-    """The loader of a converted released model: every asset still to sample is checked against
-    the model (joint count, facing, normalization) when it loads, before the text encoder loads
-    and any clip is sampled. All rigs share the model's slot count, so each batch is one call of
-    one compiled sampler."""
-    common.check_official_args(args)
-    for pr in pairs:
-        if pr.frames not in (None, 60):
-            raise common.CommandError(f"{pr.file}:{pr.line}: frames {pr.frames}; the released "
-                                      "models generate 60 frames")
-
-    def load():
-        from unimate_jax import io
-
-        records = plan(pairs, out, model=model,
-                       options={**options, "steps": args.steps, "cfg": args.cfg})
-        todo = {pairs[r["index"]].asset for r in records if not r["done"]}
-        skeletons = []
-        for asset in sorted(todo):
-            rigged, _ = io.load_source(pathlib.Path(asset))
-            fps = rigged.animations[0].fps if rigged.animations else 30.0
-            skeletons.append((rigged.skeleton, fps, asset))
-        return common.load_official(args, skeletons)[0]
-    return load
+def skeletons(pairs, out, model, options, args) -> list:
+    """(skeleton, fps, asset) of every asset that still has a clip to sample."""
+    records = plan(pairs, out, model=model, options={**options, "steps": args.steps, "cfg": args.cfg})
+    out = []
+    for asset in sorted({pairs[r["index"]].asset for r in records if not r["done"]}):
+        rigged, _ = io.load_source(pathlib.Path(asset))
+        out.append((rigged.skeleton, rigged.animations[0].fps if rigged.animations else 30.0, asset))
+    return out

@@ -26,9 +26,11 @@ import numpy as np
 from unimate_jax import io, motion, names
 from unimate_jax.animation import Animation
 from unimate_jax.data.batch import build_skeleton_batch, joint_bucket
+from unimate_jax.family import frames
 from unimate_jax.family.decode import decode_clip
 from unimate_jax.family.request import AnimateError, Request, Rig
 from unimate_jax.model.tadit import TADiT
+from unimate_jax.post import raise_out_of_floor, rig_ground_level
 from unimate_jax.sampling import make_sampler
 from unimate_jax.skeleton import Skeleton, descriptors
 from unimate_jax.text.hashing import fit_text
@@ -135,6 +137,22 @@ class PaperFamily:
             self._text = text_interface(self.config)
         return self._text
 
+    solver_name = "euler"
+
+    def rig_summary(self, rig) -> str:
+        return f"{rig.num_joints} joints, joint bucket {rig.bucket}"
+
+    @staticmethod
+    def facing_summary(rig) -> str:
+        fp, names_ = rig.facing, rig.skeleton.names
+        return ("none (rest facing kept)" if fp.right is None else
+                f"{names_[fp.right]!r} / {names_[fp.left]!r} ({fp.source})")
+
+    def model_summary(self) -> str:
+        mf = self.model_file
+        return (f"{mf.source} (step {mf.step}, {mf.param_count:,} params, "
+                f"{self.config.model.dtype})")
+
     def check_frames(self, frames) -> int:
         """The clip length for `frames` (None: the model's), or AnimateError outside [2, 4 T]."""
         t = int(self.config.model.num_frames if frames is None else frames)
@@ -216,6 +234,37 @@ class PaperFamily:
         t1 = time.perf_counter()
         x = np.asarray(self._compiled[key](*call))
         return x, {"compile": t1 - t0, "sample": time.perf_counter() - t1, "nfe": steps}
+
+    # ------------------------------------------------------------------ the codec of held values
+    @staticmethod
+    def rest_frame(rig):
+        """The canonical frame of the rig's rest pose (`Request.frame` of nothing held)."""
+        return rig.canonical.transform
+
+    @staticmethod
+    def clip_frame(rig, clip, frame: int = 0):
+        """The canonical frame anchored at `clip`'s frame `frame` (`applications.frames`)."""
+        return frames.clip_frame(rig, clip, frame)
+
+    def known_features(self, rig, clip, frame) -> np.ndarray:
+        """(T, J, 12) normalised features of a source-frame clip (30 fps) in `frame`: what
+        `Request.known` holds."""
+        return frames.known_features(self.stats, rig, clip, frame)
+
+    @staticmethod
+    def ground_level(rig, clip=None):
+        """Where a clip holding values of `clip` is grounded (`Request.ground`)."""
+        return rig_ground_level(rig, clip)
+
+    def raise_blend(self, request, clip, frames_, hold_root):
+        """The blended frames after a seam raised out of the floor the window was grounded on
+        (the blend moves the root towards the held motion's continuation, which can dip)."""
+        if not self.ground_clamp or not len(frames_):
+            return clip
+        rig = request.rig
+        level = rig_ground_level(rig) if request.ground is None else request.ground
+        return raise_out_of_floor(clip, level, request.frame or rig.canonical.transform, frames_,
+                                  hold_root)
 
     def compiled_shapes(self) -> set:
         """(noise shape (B, T, J, 12), token shape (B, L, D), steps, with known values) of every

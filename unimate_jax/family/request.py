@@ -48,6 +48,11 @@ class Rig:
     def canonical_skeleton(self):
         return self.canonical.animation.skeleton
 
+    @property
+    def rotation_joints(self) -> np.ndarray:
+        """(J,) bool: joints whose rotation the features carry (all of them in this family)."""
+        return np.ones(self.num_joints, bool)
+
 
 @dataclasses.dataclass(frozen=True)
 class Request:

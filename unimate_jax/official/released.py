@@ -18,10 +18,12 @@ takes every asset). `precision="bfloat16"` runs the denoiser's compute in bfloat
 The released models generate 60 feature frames at the rig's model rate (30 fps for 30/60/120
 fps sources); the flow starts from seeded Gaussian noise in (slots, 12, 60).
 
-Held values (keyframes, in-betweening, editing, expansion windows): `Request.known` and
-`known_mask` in the official layout, (slots, 12, 60) normalised features and bools
-(`known_features`, `frame_mask`, `joint_mask`, `held_requests`): a batch with any runs the
-official replacement-style Euler (`official.sample.replacement_sample`).
+Held values (keyframes, in-betweening, editing, expansion windows: `unimate_jax.applications`,
+the same code as the paper family's): `Request.known` (T, J, 12) raw official features in a
+frame anchored at a pose (`clip_frame`, `known_features`) and `known_mask` (T, J); the sampler
+holds them in the official layout (`held_layout`) with the official replacement-style Euler
+(`official.sample.replacement_sample`), the decoder maps the clip back through the request's
+frame (`to_animation(anchor=)`) and pins a held root.
 """
 from __future__ import annotations
 
@@ -31,13 +33,15 @@ from typing import Sequence
 
 import numpy as np
 
-from unimate_jax.animation import Animation
+from unimate_jax import kinematics
+from unimate_jax import rotations as rot
 from unimate_jax.errors import UnimateError
-from unimate_jax.family.request import Request
+from unimate_jax.family.decode import pin_root
 from unimate_jax.names import standardize
 from unimate_jax.official.condition import caption, load_asset, model_limits, rig_conditioning
 from unimate_jax.official.forward import COND_KEYS
-from unimate_jax.official.representation import WINDOW, encode, to_animation
+from unimate_jax.official.representation import (WINDOW, Anchor, canonical_motion, clip_anchor,
+                                                 features, rest_anchor, to_animation)
 from unimate_jax.official.rig import OfficialRigError, Rig, build_rig, face_or_sentinel
 from unimate_jax.official.sample import replacement_sample, sample, trimmed_slots
 from unimate_jax.post import lock_and_measure
@@ -71,6 +75,20 @@ class PreparedRig:
     @property
     def num_joints(self) -> int:
         return self.rig.num_joints
+
+    @property
+    def rotation_joints(self) -> np.ndarray:
+        """(J,) bool, the asset's order: joints whose rotation the release's features carry
+        (slot c holds its parent's rotation, so every joint with a child; leaves decode as
+        their rest rotation)."""
+        out = np.zeros(self.num_joints, bool)
+        out[np.asarray(self.skeleton.parents)[1:]] = True
+        return out
+
+    @property
+    def standard_names(self) -> tuple:
+        """Our standardised joint names (joint groups for editing, foot contacts)."""
+        return tuple(standardize(list(self.skeleton.names)))
 
 
 def default_normalization(model) -> str:
@@ -144,13 +162,33 @@ class ReleasedFamily:
     def max_joints(self) -> int:
         return int(self.slots)
 
+    @property
+    def solver_name(self) -> str:
+        return self.solver
+
+    def rig_summary(self, prepared: PreparedRig) -> str:
+        return f"{prepared.num_joints} joints in {self.slots} slots"
+
+    @staticmethod
+    def facing_summary(prepared: PreparedRig) -> str:
+        rig = prepared.rig
+        return ("none (no facing alignment, the official sentinel)" if rig.face[0] < 0
+                else f"{rig.names[rig.face[0]]!r} / {rig.names[rig.face[1]]!r}")
+
+    def model_summary(self) -> str:
+        return (f"{self.source} (converted {self.model.family}, normalization "
+                f"{self.normalization}, solver {self.solver})")
+
     # -------------------------------------------------------------- requests
     def check_frames(self, frames) -> int:
-        """The released models generate exactly 60 feature frames."""
-        if frames is not None and int(frames) != WINDOW:
-            raise ReleasedAnimateError(f"frames={frames}: the released models generate {WINDOW} "
-                                       "frames (at the rig's model rate, 30 fps for 30/60 fps)")
-        return WINDOW
+        """Clip lengths of one window: 2..60 frames at the rig's model rate (the released models
+        generate 60; a shorter clip is their first frames); None: 60."""
+        t = WINDOW if frames is None else int(frames)
+        if not 2 <= t <= WINDOW:
+            raise ReleasedAnimateError(f"frames={t}: the released models generate {WINDOW} frames "
+                                       "(at the rig's model rate, 30 fps for 30/60 fps) in one "
+                                       "window; longer clips chain windows (drop --single-window)")
+        return t
 
     @staticmethod
     def check_prompt(prompt) -> str:
@@ -165,11 +203,11 @@ class ReleasedFamily:
         if (request.known is None) != (request.known_mask is None):
             raise ReleasedAnimateError("held values need both `known` and `known_mask`")
         if request.known is not None:
-            shape = (self.slots, 12, WINDOW)
-            if np.shape(request.known) != shape or np.shape(request.known_mask) != shape:
-                raise ReleasedAnimateError(f"held values of shape {np.shape(request.known)} and "
-                                           f"mask {np.shape(request.known_mask)}; the released "
-                                           f"layout is {shape}")
+            j = request.rig.num_joints
+            if np.shape(request.known) != (frames, j, 12) or np.shape(request.known_mask) != (frames, j):
+                raise ReleasedAnimateError(f"held values of shape {np.shape(request.known)} and mask "
+                                           f"{np.shape(request.known_mask)}; the clip needs "
+                                           f"({frames}, {j}, 12) and ({frames}, {j})")
             if not np.all(np.isfinite(request.known)):
                 raise ReleasedAnimateError("held values contain NaN or inf")
 
@@ -208,7 +246,7 @@ class ReleasedFamily:
         Noise: standard normal (slots, 12, 60) from numpy's generator seeded (seed, sample).
         Without held values: the family's solver on the official `steps`-point grid; with some
         (the others all-False): the official replacement-style Euler (`steps` steps on
-        linspace(0, 1, steps + 1))."""
+        linspace(0, 1, steps + 1)) on `held_layout`'s entries."""
         if not cfg >= 1.0:
             raise ReleasedAnimateError(f"cfg must be >= 1.0, got {cfg}")
         cond = _stack([{**r.rig.cond, **text[r.prompt]} for r in requests])
@@ -217,13 +255,9 @@ class ReleasedFamily:
                           for r in requests])
         t0 = time.perf_counter()
         if any(r.known is not None for r in requests):
-            shape = (self.slots, 12, WINDOW)
-            known = np.stack([np.zeros(shape, np.float32) if r.known is None else r.known
-                              for r in requests])
-            mask = np.stack([np.zeros(shape, bool) if r.known_mask is None else r.known_mask
-                             for r in requests])
-            x = replacement_sample(self.model, cond, noise, known, mask, cfg_scale=cfg,
-                                   num_steps=steps)
+            known, mask = zip(*(self.held_layout(r) for r in requests))
+            x = replacement_sample(self.model, cond, noise, np.stack(known), np.stack(mask),
+                                   cfg_scale=cfg, num_steps=steps)
             nfe = steps
         else:
             if steps < 2:
@@ -234,78 +268,112 @@ class ReleasedFamily:
         return x, {"sample": time.perf_counter() - t0, "nfe": nfe}
 
     def decode(self, x, request, foot_lock: bool = False):
-        """(`official.to_animation` of features x (slots or J, 12, T) on the request's rig,
-        `post.FootLockReport` or None): foot locked in the asset's frame (y up, as the official
-        pipeline takes it), the held entries left alone."""
-        clip = to_animation(request.rig.rig, x, name=request.prompt or "unimate")
+        """(the clip of features x (slots, 12, 60) on the request's rig, `post.FootLockReport` or
+        None): `official.to_animation` through the request's frame (default the rig's rest
+        frame), the held entries decoded from the float64 held values, the root pinned at held
+        root frames, cut to the request's frames; foot locked in the asset's frame (y up, as the
+        official pipeline takes it), the held entries left alone."""
+        prepared, t = request.rig, int(request.frames)
+        x = np.asarray(x, np.float64)
+        if request.known is not None:
+            known, mask = self.held_layout(request, np.float64)
+            x = np.where(mask, known, x)
+        clip = to_animation(prepared.rig, x, name=request.prompt or "unimate", anchor=request.frame)
+        clip = clip.replace(rotations=clip.rotations[:t], root_positions=clip.root_positions[:t])
+        hold = None
+        if request.known is not None:
+            hold = np.asarray(request.known_mask, bool)
+            if hold[:, 0].any():   # the release's features have no root x/z: pin it from the held values
+                target = self.root_path(prepared, request.known, request.frame)
+                clip = clip.replace(root_positions=pin_root(clip.root_positions, target, hold[:, 0]))
         if not foot_lock:
             return clip, None
-        hold = None if request.known_mask is None else self.hold(request.rig, request.known_mask)
-        return self.lock(request.rig, clip, hold)
+        return self.lock(prepared, clip, hold)
 
     def lock(self, prepared: PreparedRig, clip, hold=None):
         """(clip foot locked by `post.lock_and_measure` (y up), its report); hold: optional
         (T, J) bool of entries it must not move."""
         return lock_and_measure(clip, standardize(list(prepared.skeleton.names)), up=1, hold=hold)
 
-    # -------------------------------------------------------------- held values (replacement)
-    def known_features(self, prepared: PreparedRig, animation, start: int = 0) -> np.ndarray:
-        """(slots, 12, 60) normalised features of `animation` (on the rig's skeleton) from
-        feature frame `start`, as the official loader encodes them (zero padding slots)."""
-        norm, _ = encode(prepared.rig, animation, start)
-        out = np.zeros((self.slots, 12, WINDOW), np.float32)
-        out[:prepared.num_joints] = norm[0]
-        return out
+    # -------------------------------------------------------------- the codec of held values
+    @staticmethod
+    def rest_frame(prepared: PreparedRig):
+        """The frame of nothing held: None, the rig's rest frame (`representation.rest_anchor`)."""
+        return None
 
     @staticmethod
-    def rest_motion(prepared: PreparedRig):
-        """The rig's rest pose held still for 61 poses (60 feature frames) at its model rate."""
-        skel = prepared.skeleton
-        rot = np.zeros((WINDOW + 1, skel.num_joints, 4))
-        rot[..., 0] = 1.0
-        root = np.broadcast_to(skel.offsets[0], (WINDOW + 1, 3)).copy()
-        return Animation(skel, rot, root, float(prepared.rig.fps), name="rest")
-
-    def frame_mask(self, frames: Sequence[int]) -> np.ndarray:
-        """(slots, 12, 60) bool: the official in-betweening mask (whole frames held)."""
-        bad = [f for f in frames if not 0 <= f < WINDOW]
-        if bad:
-            raise ReleasedAnimateError(f"held frame {bad[0]} is outside the released models' "
-                                       f"{WINDOW}-frame window (0..{WINDOW - 1})")
-        mask = np.zeros((self.slots, 12, WINDOW), bool)
-        mask[:, :, list(frames)] = True
-        return mask
-
-    def joint_mask(self, prepared: PreparedRig, keep_joints: Sequence[int]) -> np.ndarray:
-        """(slots, 12, 60) bool: the official editing mask (whole joint slots held);
-        keep_joints are skeleton indices (the asset's order)."""
-        keep = set(int(j) for j in keep_joints)
-        mask = np.zeros((self.slots, 12, WINDOW), bool)
-        for k, j in enumerate(prepared.rig.order):
-            if int(j) in keep:
-                mask[k] = True
-        return mask
+    def clip_frame(prepared: PreparedRig, clip, frame: int = 0) -> Anchor:
+        """The official canonical frame anchored at `clip`'s frame `frame` (its facing along +Z,
+        its root at x = z = 0, the clip's floor at 0: `representation.clip_anchor`)."""
+        return clip_anchor(prepared.rig, clip, frame)
 
     @staticmethod
-    def held_requests(prepared: PreparedRig, prompts, known: np.ndarray, mask: np.ndarray, *,
-                      seed: int = 0, samples: int = 1) -> list:
-        """Requests holding `known` where `mask` (both (slots, 12, 60)), `samples` per prompt,
-        prompt-major, for `Animator.generate`."""
-        if isinstance(prompts, str):
-            prompts = [prompts]
-        return [Request(prepared, p, seed, k, WINDOW, known=known, known_mask=mask)
-                for p in prompts for k in range(samples)]
-
-    @staticmethod
-    def hold(prepared: PreparedRig, mask: np.ndarray) -> np.ndarray:
-        """(60, J) bool in the asset's joint order: joints with a held slot at a frame (slot j
-        carries joint j's position and velocity and its parent's rotation, so a held slot also
-        holds its parent), what foot locking must leave alone."""
+    def known_features(prepared: PreparedRig, clip, frame) -> np.ndarray:
+        """(T, J, 12) raw official features of `clip` (T poses at the rig's model rate, asset
+        frame) in `frame` (an `Anchor`; None: the rest frame), the asset's joint order: what
+        `Request.known` holds for this family. The last pose's velocity is zero (the release's
+        features need the next pose), and the root row's x/z, which the release keeps at zero,
+        hold the root's position in the frame, so the decoder can pin a held root."""
         rig = prepared.rig
-        slot = np.asarray(mask, bool)[:rig.num_joints].any(axis=1).T      # (60, J) canonical
-        held = slot.copy()
-        for c in range(1, rig.num_joints):
-            held[:, rig.parents[c]] |= slot[:, c]
-        out = np.zeros_like(held)
-        out[:, rig.order] = held
+        clip = clip.replace(rotations=np.concatenate([clip.rotations, clip.rotations[-1:]]),
+                            root_positions=np.concatenate([clip.root_positions,
+                                                           clip.root_positions[-1:]]),
+                            local_translations=None)
+        rots, glob, facing = canonical_motion(rig, clip, frame or rest_anchor(rig))
+        feats = features(rig, rots, glob, facing)
+        feats[:, 0, [0, 2]] = glob[:-1, 0, [0, 2]]
+        out = np.empty_like(feats)
+        out[:, rig.order] = feats
         return out
+
+    @staticmethod
+    def ground_level(prepared: PreparedRig, clip=None):
+        """None: the release's features carry the root height, the decoder grounds nothing."""
+        return None
+
+    @staticmethod
+    def raise_blend(request, clip, frames_, hold_root):
+        """The blended frames raised to the floor of the frames before them where the blend
+        pushed them below it (the asset's frame is y up; only the root moves, held roots stay)."""
+        frames_ = [f for f in frames_ if f < clip.num_frames]
+        if not frames_ or frames_[0] == 0:
+            return clip
+        low = kinematics.world_positions(clip)[..., 1].min(axis=1)
+        lift = np.zeros(clip.num_frames)
+        lift[frames_] = np.maximum(low[:frames_[0]].min() - low[frames_], 0.0)
+        lift[np.asarray(hold_root, bool)[:clip.num_frames]] = 0.0
+        if not lift.any():
+            return clip
+        return clip.replace(root_positions=clip.root_positions + lift[:, None] * [0.0, 1.0, 0.0])
+
+    def held_layout(self, request, dtype=np.float32) -> tuple[np.ndarray, np.ndarray]:
+        """(known (slots, 12, 60) normalised, mask (slots, 12, 60)) of a request's held values in
+        the official layout: slot k is joint `rig.order[k]`; its position and velocity channels
+        are held where that joint is, its rotation channels (its parent's rotation; the root's
+        slot: the facing) where its parent is (the root: where the root is)."""
+        rig = request.rig.rig
+        shape = (self.slots, 12, WINDOW)
+        if request.known is None:
+            return np.zeros(shape, dtype), np.zeros(shape, bool)
+        raw = np.asarray(request.known, np.float64)[:, rig.order].copy()     # (T, J, 12)
+        raw[:, 0, [0, 2]] = 0.0                                              # the release's zeros
+        norm = np.nan_to_num((raw - rig.mean) / rig.std)
+        held = np.asarray(request.known_mask, bool)[:, rig.order]            # (T, J)
+        t, j = held.shape
+        known, mask = np.zeros(shape, dtype), np.zeros(shape, bool)
+        known[:j, :, :t] = norm.transpose(1, 2, 0)
+        mask[:j, :3, :t] = held.T[:, None]
+        mask[:j, 9:, :t] = held.T[:, None]
+        mask[:j, 3:9, :t] = held[:, rig.parents].T[:, None]
+        mask[0, 3:9, :t] = held[:, 0]
+        return known, mask
+
+    @staticmethod
+    def root_path(prepared: PreparedRig, known, frame) -> np.ndarray:
+        """(T, 3) root positions in the asset's frame of held values `known` (`known_features`
+        layout: the root row holds its canonical x/z and height) in `frame`."""
+        rig = prepared.rig
+        a = frame or rest_anchor(rig)
+        root = np.asarray(known, np.float64)[:, rig.order[0], :3]
+        pos = (root + np.array([0.0, a.ground, 0.0])) / rig.scale + a.centre
+        return pos @ rot.quat_to_matrix(a.facing)

@@ -14,6 +14,8 @@ not applied: a user's clip is taken as the clip.
 """
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from unimate_jax import rotations as rot
@@ -31,15 +33,29 @@ def _qinv(q):
     return rot.quat_conj(q)
 
 
-def canonical_motion(rig: Rig, animation: Animation) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The clip in the canonical frame: (local rotations (F, J, 4), global positions (F, J, 3),
-    facing rotations (F, 4)), canonical order, after the frame-rate halving.
+@dataclasses.dataclass(frozen=True)
+class Anchor:
+    """A canonical frame of the asset's: canonical = scale * (facing x - centre) - ground * Y.
 
-    Facing and XZ centring come from the clip's own first frame, the scale from the rest pose,
-    the ground from the clip's lowest joint over all frames. Non-root joints use the rest offsets.
-    A rig without a facing pair (`rig.face == NO_PAIR`) keeps its own heading: every facing
-    rotation is the identity, as in the official pipeline.
-    """
+    facing: (4,) yaw taking an anchor pose's forward direction onto +Z; centre: (3,) that pose's
+    root after the turn, XZ only (asset units); ground: the floor's height in the scaled frame.
+    The rig's rest frame (`rest_anchor`) is the one `to_animation` maps back through by default;
+    `clip_anchor` anchors at a pose of a clip (applications hold values in such frames)."""
+
+    facing: np.ndarray
+    centre: np.ndarray
+    ground: float
+
+
+def rest_anchor(rig: Rig) -> Anchor:
+    """The rig's rest frame (its rest facing, centre and ground)."""
+    return Anchor(np.asarray(rig.rest_rotation, np.float64), np.asarray(rig.rest_centre, np.float64),
+                  float(rig.ground))
+
+
+def _canonical_order(rig: Rig, animation: Animation):
+    """(local rotations (F, J, 4), root (F, 3), local translations (F, J, 3)), canonical order,
+    after the frame-rate halving."""
     skel = animation.skeleton
     if skel.num_joints != rig.num_joints or tuple(skel.names) != tuple(rig.skeleton.names):
         raise OfficialRigError(f"the clip's skeleton ({skel.num_joints} joints) is not the rig's "
@@ -48,23 +64,53 @@ def canonical_motion(rig: Rig, animation: Animation) -> tuple[np.ndarray, np.nda
     rots = animation.rotations[::step][:, rig.order]
     root = animation.root_positions[::step]
     offsets = skel.offsets[rig.order]
+    trans = np.broadcast_to(offsets, (rots.shape[0],) + offsets.shape).copy()
+    trans[:, 0] = root
+    return rots, root, trans
+
+
+def canonical_motion(rig: Rig, animation: Animation, anchor: Anchor | None = None
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The clip in the canonical frame: (local rotations (F, J, 4), global positions (F, J, 3),
+    facing rotations (F, 4)), canonical order, after the frame-rate halving.
+
+    Facing and XZ centring come from the clip's own first frame, the scale from the rest pose,
+    the ground from the clip's lowest joint over all frames (`anchor`: that frame instead).
+    Non-root joints use the rest offsets. A rig without a facing pair (`rig.face == NO_PAIR`)
+    keeps its own heading: every facing rotation is the identity, as in the official pipeline.
+    """
+    rots, root, trans = _canonical_order(rig, animation)
     r, l = rig.face
     f = rots.shape[0]
-    trans = np.broadcast_to(offsets, (f,) + offsets.shape).copy()
-    trans[:, 0] = root
-    first = world_positions(rig.parents, rots[:1], trans[:1])[0]
-    q = facing_rotation(first, r, l, rig.body_axis)
+    if anchor is None:
+        first = world_positions(rig.parents, rots[:1], trans[:1])[0]
+        q = facing_rotation(first, r, l, rig.body_axis)
+        centre = rot.quat_apply(q, root[0]) * np.array([1.0, 0.0, 1.0])
+    else:
+        q, centre = anchor.facing, anchor.centre
     rots = rots.copy()
     rots[:, 0] = _qmul(np.broadcast_to(q, (f, 4)), rots[:, 0])
-    root = rot.quat_apply(np.broadcast_to(q, (f, 4)), root)
-    root = root - root[0] * np.array([1.0, 0.0, 1.0])
+    root = rot.quat_apply(np.broadcast_to(q, (f, 4)), root) - centre
     trans = trans * rig.scale
     trans[:, 0] = root * rig.scale
     glob = world_positions(rig.parents, rots, trans)
-    glob[..., 1] -= glob[..., 1].min()
-    glob[..., 1] -= glob[..., 1].min()          # the loader grounds each clip once more
+    # The official loader grounds each clip on its lowest joint (twice; the second is a no-op).
+    glob[..., 1] -= glob[..., 1].min() if anchor is None else anchor.ground
     facing = facing_rotation(glob, r, l, rig.body_axis)
     return rots, glob, facing
+
+
+def clip_anchor(rig: Rig, animation: Animation, frame: int = 0) -> Anchor:
+    """The frame in which `animation` (asset frame) has, at feature frame `frame`, its root at
+    x = z = 0 and its facing along +Z, and its floor (lowest joint over the clip) at 0."""
+    rots, root, trans = _canonical_order(rig, animation)
+    if not 0 <= frame < rots.shape[0]:
+        raise OfficialRigError(f"anchor frame {frame} is outside the clip's {rots.shape[0]} frames")
+    pose = world_positions(rig.parents, rots[frame:frame + 1], trans[frame:frame + 1])[0]
+    q = facing_rotation(pose, *rig.face, rig.body_axis)
+    centre = rot.quat_apply(q, root[frame]) * np.array([1.0, 0.0, 1.0])
+    _, glob, _ = canonical_motion(rig, animation, Anchor(q, centre, 0.0))
+    return Anchor(q, centre, float(glob[..., 1].min()))
 
 
 def features(rig: Rig, rots, glob, facing) -> np.ndarray:
@@ -177,20 +223,25 @@ def decode(rig: Rig, feats, route: str = "fk") -> np.ndarray:
     return world_positions(rig.parents, mats, trans)
 
 
-def to_animation(rig: Rig, feats, name: str = "unimate") -> Animation:
+def to_animation(rig: Rig, feats, name: str = "unimate", anchor: Anchor | None = None) -> Animation:
     """An `Animation` on the asset's skeleton (its joint order, rest offsets, frame and units).
 
-    The canonical frame maps back through the rest pose's facing, centre, scale and ground; the
-    rotations undo the rest root turn; the clip plays at `rig.fps`.
+    The canonical frame maps back through `anchor` (default the rest pose's facing, centre,
+    scale and ground, `rest_anchor`); the rotations undo the rest root turn; the clip plays at
+    `rig.fps`.
     """
     data = denormalise(rig, feats)
     _, root = _root(data[:, 0])
     mats = _local_rotations(rig, data)
-    q = rot.quat_to_matrix(rig.rest_rotation)
-    # Canonical local rotations are q a q^-1 (q the rest facing, the T-pose root's rotation);
-    # the root's is q_clip a0 q^-1, read here as the rest facing's (q_clip = q): all a = q^-1 . q.
-    local = np.einsum("ij,tkjl,lm->tkim", q.T, mats, q)
-    pos = (root + np.array([0.0, rig.ground, 0.0])) / rig.scale + rig.rest_centre
+    t0 = rot.quat_to_matrix(rig.rest_rotation)
+    a = rest_anchor(rig) if anchor is None else anchor
+    q = rot.quat_to_matrix(a.facing)
+    # Canonical local rotations are t0 b t0^-1 (t0 the rest facing, the T-pose root's rotation);
+    # the root's is q b0 t0^-1 with q the frame's facing (the rest's by default): all b read
+    # back as t0^-1 . t0, the root's as q^-1 . t0.
+    local = np.einsum("ij,tkjl,lm->tkim", t0.T, mats, t0)
+    local[:, 0] = np.einsum("ij,tjl,lm->tim", q.T, mats[:, 0], t0)
+    pos = (root + np.array([0.0, a.ground, 0.0])) / rig.scale + a.centre
     pos = pos @ q                                  # q^T applied to each row
     quats = rot.quat_standardize(rot.matrix_to_quat(local))
     out = np.zeros_like(quats)
