@@ -166,6 +166,13 @@ def apply_overrides(config, overrides: Iterable[str]):
     return config
 
 
+def model_section(config):
+    """The model section of `config`: `config.model` of a full config (model, flow, sampling,
+    train, ...), or `config` itself when it is the model section already (the model-level
+    checks take either; a converted model's is `model_section(model.config)`)."""
+    return config.model if "model" in config else config
+
+
 def fix_tuples(config) -> None:
     """JSON turns tuples into lists; the configs use tuples (joint buckets, mesh shape, ...)."""
     for key, value in config.items():

@@ -11,8 +11,8 @@ from typing import Sequence
 import numpy as np
 from flax import struct
 
+from unimate_jax.config_loading import model_section
 from unimate_jax.data.buckets import DEFAULT_JOINT_BUCKETS, BatchError, joint_bucket
-from unimate_jax.model.config import model_section
 from unimate_jax.skeleton import REL_PAD, Descriptors
 
 __all__ = ["DEFAULT_JOINT_BUCKETS", "BatchError", "joint_bucket", "SkeletonBatch", "MotionBatch", "Batch",

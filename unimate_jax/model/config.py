@@ -73,13 +73,6 @@ def sampling_config() -> ml_collections.ConfigDict:
     return s
 
 
-def model_section(config):
-    """The model section of `config`: `config.model` of a full config (model, flow, sampling,
-    train, ...), or `config` itself when it is the model section already (a converted model's
-    config holds both forms: `model_section(model.config)`)."""
-    return config.model if "model" in config else config
-
-
 def base_config(**model_overrides) -> ml_collections.ConfigDict:
     config = ml_collections.ConfigDict()
     config.model = model_config(**model_overrides)

@@ -19,7 +19,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from unimate_jax.animation import Animation
-from unimate_jax.model.config import model_section
+from unimate_jax.config_loading import model_section
 from unimate_jax.official.rig import (OfficialRigError, Rig, build_rig, depths, hop_distances,
                                       relations, spectral_coordinates)
 from unimate_jax.official.representation import WINDOW

@@ -13,8 +13,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from unimate_jax.config_loading import model_section
 from unimate_jax.data.batch import SkeletonBatch
-from unimate_jax.model.config import model_section
 from unimate_jax.model.tadit import TADiT
 
 # The conditioning entries the denoiser reads (others, e.g. edge lists or names, are ignored).

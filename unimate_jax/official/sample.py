@@ -35,8 +35,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from unimate_jax.config_loading import fix_tuples
-from unimate_jax.model.config import model_section
+from unimate_jax.config_loading import fix_tuples, model_section
 from unimate_jax.official.forward import COND_KEYS, apply
 from unimate_jax.solver import (SolverError, check_method, guided, integrate, linear_pin,
                                 linspace, slot_count, unconditional)
