@@ -14,6 +14,8 @@ import os
 import tempfile
 from pathlib import Path
 
+import numpy as np
+
 
 def _read_umask() -> int:
     """The process umask, read once at import.
@@ -68,8 +70,6 @@ def atomic_write_json(path, obj, *, indent: int | None = 1) -> None:
 
 def atomic_save_npy(path, array) -> None:
     """Saves one numpy array as .npy atomically."""
-    import numpy as np
-
     buf = io.BytesIO()
     np.save(buf, array)
     atomic_write_bytes(path, buf.getvalue())

@@ -47,6 +47,7 @@ from typing import Sequence
 
 import numpy as np
 
+from unimate_jax import motion
 from unimate_jax import names as names_lib
 from unimate_jax.errors import UnimateError
 
@@ -154,8 +155,6 @@ class RigParts:
 
 def rig_parts(skeleton, standard_names: Sequence[str] | None = None, up_axis: str = "y") -> RigParts:
     """Splits a `Skeleton` (source frame; `up_axis` "y" or "z") into torso, limbs and groups."""
-    from unimate_jax import motion
-
     std = tuple(standard_names) if standard_names is not None else tuple(names_lib.standardize(skeleton.names))
     if len(std) != skeleton.num_joints:
         raise JointGroupError(f"{len(std)} standardised names for {skeleton.num_joints} joints")

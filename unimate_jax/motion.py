@@ -47,8 +47,9 @@ import os
 from typing import Iterable
 
 import numpy as np
+import scipy.linalg
 
-from unimate_jax import kinematics
+from unimate_jax import kinematics, names
 from unimate_jax import rotations as rot
 from unimate_jax.animation import Animation
 from unimate_jax.errors import UnimateError
@@ -148,8 +149,6 @@ def facing_headings(world_rot: np.ndarray, world_pos: np.ndarray, facing) -> np.
 
 def resolve_facing(skeleton: Skeleton):
     """The facing pair of a rig from its joint names (appendix rules, `unimate_jax.names`)."""
-    from unimate_jax import names  # lazy: the name tables are only needed here
-
     raw = list(skeleton.names)
     return names.facing_pair(names.standardize(raw), raw)
 
@@ -386,8 +385,6 @@ def _fused_root(pos: np.ndarray, vel: np.ndarray, weight: float) -> np.ndarray:
     The normal equations (I + w D^T D) p = pos + w D^T vel, D the (T-1, T) forward difference,
     are symmetric positive definite and tridiagonal: one banded Cholesky solve.
     """
-    import scipy.linalg
-
     t = pos.shape[0]
     if t < 2:
         return pos

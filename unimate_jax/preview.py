@@ -22,9 +22,16 @@ from pathlib import Path
 from typing import Sequence
 
 import numpy as np
+from matplotlib import rcParams
+from matplotlib.animation import FFMpegWriter
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.collections import LineCollection, PolyCollection
+from matplotlib.figure import Figure
+from PIL import Image
 
 from unimate_jax import kinematics
 from unimate_jax.errors import UnimateError
+from unimate_jax.fileio import atomic_write_bytes
 
 _SIZE_PX = 320
 _DPI = 100
@@ -63,10 +70,6 @@ class _Scene:
     """Projected geometry of a whole clip and the matplotlib artists that draw one frame."""
 
     def __init__(self, animation, asset=None, title: str | None = None, max_faces: int = 4000):
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
-        from matplotlib.collections import LineCollection, PolyCollection
-        from matplotlib.figure import Figure
-
         skel = animation.skeleton
         t = animation.num_frames
         if t < 1:
@@ -221,10 +224,6 @@ def render_frames(animation, asset=None, frames: Sequence[int] | None = None, *,
 def save_contact_sheet(path_png, animation, asset=None, frames: Sequence[int] | None = None, *,
                        title: str | None = None, max_faces: int = 4000) -> Path:
     """Writes `render_frames(...)` side by side as one PNG strip (atomic). Returns the path."""
-    from PIL import Image
-
-    from unimate_jax.fileio import atomic_write_bytes
-
     path = Path(path_png)
     if path.suffix.lower() != ".png":
         raise PreviewError(f"{path}: a contact sheet is a .png file, got {path.suffix or '(none)'!r}")
@@ -246,8 +245,6 @@ def check_output(path) -> str:
 
     Raises PreviewError for another suffix and for .mp4 without `ffmpeg` on PATH (the check
     `render_preview` makes; commands call it before they load or sample anything)."""
-    from matplotlib import rcParams
-
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix not in (".gif", ".mp4"):
@@ -275,8 +272,6 @@ def gif_delays(num_frames: int, fps: float) -> tuple[int, list[int]]:
 
 def _save_gif(path, scene: _Scene, fps: float) -> None:
     """The scene's frames as a looping GIF with exact total duration (`gif_delays`)."""
-    from PIL import Image
-
     step, delays = gif_delays(scene.num_frames, fps)
     frames = [Image.fromarray(scene.image(f)) for f in range(0, scene.num_frames, step)]
     frames[0].save(path, format="GIF", save_all=True, append_images=frames[1:],
@@ -301,8 +296,6 @@ def render_preview(path, animation, asset=None, *, title: str | None = None,
     Raises:
       PreviewError for another suffix, .mp4 without `ffmpeg` on PATH, or a mismatched asset.
     """
-    from matplotlib.animation import FFMpegWriter
-
     path = Path(path)
     suffix = check_output(path)
     fps = float(animation.fps if fps is None else fps)

@@ -19,6 +19,7 @@ from typing import Sequence
 
 import numpy as np
 
+from unimate_jax import names as names_lib
 from unimate_jax.errors import UnimateError
 
 # Pairwise relation types R(i, j): what joint j is to joint i.
@@ -263,7 +264,7 @@ class Skeleton:
           eigenvector's sign is fixed (largest-magnitude entry positive, ties to the lower index)
           so that descriptors are reproducible; the model must still not rely on the sign.
         """
-        import scipy.linalg  # lazily: `unimate inspect` needs no spectrum
+        import scipy.linalg  # lazy: keeps scipy out of `unimate inspect` (no spectrum there)
 
         j = self.num_joints
         a = self.adjacency()
@@ -332,7 +333,6 @@ def descriptors(skeleton: Skeleton, m: int = 8, standard_names: Sequence[str] | 
         if hit is not None and (standard_names is None or tuple(standard_names) == hit.standard_names):
             _DESCRIPTOR_CACHE.move_to_end(key)
             return hit
-    from unimate_jax import names as names_lib  # names imports nothing heavy
 
     std = tuple(standard_names) if standard_names is not None else tuple(
         names_lib.standardize(skeleton.names))

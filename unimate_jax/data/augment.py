@@ -43,9 +43,11 @@ from __future__ import annotations
 import dataclasses
 import typing
 
+import ml_collections
 import numpy as np
 
-from unimate_jax import kinematics, rotations
+from unimate_jax import kinematics, motion, names, rotations
+from unimate_jax.animation import Animation
 from unimate_jax.errors import UnimateError
 from unimate_jax.skeleton import Skeleton
 
@@ -102,8 +104,6 @@ def _remap_facing(facing, new_of_old: np.ndarray):
 
 def as_facing_pair(facing):
     """A `names.FacingPair` from a FacingPair or a (right, left, source[, body_axis]) tuple."""
-    from unimate_jax import names
-
     if facing is None or isinstance(facing, names.FacingPair):
         return facing
     if hasattr(facing, "right"):
@@ -282,7 +282,6 @@ AUGMENTATIONS = (
 
 def default_config():
     """Probabilities and ranges of the four augmentations (an ml_collections ConfigDict)."""
-    import ml_collections
     return ml_collections.ConfigDict(dict(
         p_remove=0.25, remove_max_fraction=0.25,
         p_add=0.25, add_max_fraction=0.25, add_split=(0.3, 0.7),
@@ -339,9 +338,6 @@ def augment(record, rng: np.random.Generator, config, *, with_facing: bool = Fal
 def augment_features(skeleton: Skeleton, standard_names, facing, features, rng, config, *,
                      with_facing: bool = False):
     """`augment` on the parts of a record (e.g. a cropped window of its features)."""
-    from unimate_jax import motion  # lazily: motion is written beside this module
-    from unimate_jax.animation import Animation
-
     fps = float(config.get("fps", 30.0))
     source = motion.decode(np.asarray(features), skeleton, fps=fps)
     posed = Posed(skeleton, tuple(standard_names), source.rotations, source.root_positions, facing)
@@ -361,7 +357,6 @@ def augment_features(skeleton: Skeleton, standard_names, facing, features, rng, 
 
 def check_consistency(anim, features: np.ndarray, tol: float) -> float:
     """Max |FK(decode(features)) - FK(anim)| / diameter; raises AugmentationRejected above tol."""
-    from unimate_jax import motion
     if not np.all(np.isfinite(features)):
         raise AugmentationRejected("augmented features contain NaN or inf")
     decoded = motion.decode(features, anim.skeleton, fps=anim.fps)

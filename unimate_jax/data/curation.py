@@ -50,12 +50,19 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
+import ml_collections
 import numpy as np
+from tqdm import tqdm
 
+from unimate_jax import io as io_lib
+from unimate_jax import kinematics, motion, names
+from unimate_jax import rotations as rot
 from unimate_jax.animation import Animation, prune_phantom_joints
 from unimate_jax.data import captions as captions_lib
+from unimate_jax.data import shards as shards_lib
 from unimate_jax.errors import UnimateError
 from unimate_jax.fileio import atomic_write_json, json_hash
+from unimate_jax.io.gltf import skin_joint_count
 from unimate_jax.skeleton import Skeleton
 
 STAGES = ("load", "single_tree", "root_realignment", "phantom_joints", "static", "implausible",
@@ -72,8 +79,6 @@ class CurationError(UnimateError):
 
 def default_config():
     """The documented curation thresholds (an ml_collections ConfigDict)."""
-    import ml_collections
-
     c = ml_collections.ConfigDict()
     c.fps = 30.0                 # canonical frame rate (clips are resampled)
     c.up_axis = "y"              # source up axis ("y" or "z")
@@ -196,9 +201,6 @@ def realign_root(skeleton: Skeleton, clips: Sequence[Animation], weights: np.nda
       (skeleton, clips, removed root names, weights) with the root's world motion folded into the
       child: R'(t) = R_root(t) R_child(t), p'(t) = p_root(t) + R_root(t) t_child(t).
     """
-    from unimate_jax import kinematics
-    from unimate_jax import rotations as rot
-
     removed = []
     while skeleton.num_joints > 1 and len(skeleton.children(0)) == 1:
         if weights is not None:
@@ -247,8 +249,6 @@ def prune_phantoms(skeleton: Skeleton, clips: Sequence[Animation], weights: np.n
 # ============================================================================ clip-level measures
 def clip_activity(animation: Animation) -> float:
     """Largest joint displacement from its first-frame position, in topology diameters."""
-    from unimate_jax import kinematics
-
     pos = kinematics.world_positions(animation)
     d = animation.skeleton.diameter()
     if d <= 1e-12:
@@ -331,8 +331,6 @@ def skeleton_type_of(src: _Source) -> str:
 
 def _skin_joint_count(path: Path) -> int | None:
     """Number of distinct joint nodes over all skins of a glTF (for the single-tree report)."""
-    from unimate_jax.io.gltf import skin_joint_count
-
     try:
         return skin_joint_count(path)
     except (UnimateError, OSError):  # the report is informative only; load_gltf read the file
@@ -354,10 +352,6 @@ def preprocess(sources: Sequence, out_dir, config=None, caption_files: Sequence 
     Raises:
       CurationError when a source is missing or no clip survives.
     """
-    from unimate_jax import io as io_lib
-    from unimate_jax import motion, names
-    from unimate_jax.data import shards as shards_lib
-
     cfg = default_config()
     if config is not None:
         for k, v in (config.to_dict() if hasattr(config, "to_dict") else dict(config)).items():
@@ -379,14 +373,13 @@ def preprocess(sources: Sequence, out_dir, config=None, caption_files: Sequence 
     records: list = []
     bar = None
     if progress:
-        from tqdm import tqdm
         bar = tqdm(total=len(files), desc="preprocess", unit="file", file=sys.stderr)
     clips_in = 0
     group_key, group = None, []
     for src in files:
         entry = {"path": f"{src.root.name}/{src.rel}" if src.root != src.file else src.rel, "clips": []}
         report.files.append(entry)
-        asset = _load(src, report, entry, io_lib)
+        asset = _load(src, report, entry)
         if bar is not None:
             bar.update(1)
         if asset is None:
@@ -394,12 +387,12 @@ def preprocess(sources: Sequence, out_dir, config=None, caption_files: Sequence 
         clips_in += len(asset.animations)
         key = _rig_key(src, asset)
         if group and key != group_key:
-            records += _curate_rig(group, cfg, index, report, motion, names, shards_lib)
+            records += _curate_rig(group, cfg, index, report)
             group = []
         group_key = key
         group.append((src, entry, asset))
     if group:
-        records += _curate_rig(group, cfg, index, report, motion, names, shards_lib)
+        records += _curate_rig(group, cfg, index, report)
     if bar is not None:
         bar.close()
 
@@ -420,7 +413,7 @@ def preprocess(sources: Sequence, out_dir, config=None, caption_files: Sequence 
     return report
 
 
-def _load(src: _Source, report: Report, entry: dict, io_lib):
+def _load(src: _Source, report: Report, entry: dict):
     """The load stage: a RiggedAsset, or None (reported and skipped)."""
     try:
         asset = io_lib.load(src.file)
@@ -454,7 +447,7 @@ def _rig_key(src: _Source, asset) -> tuple:
             skel.parents.tobytes())
 
 
-def _curate_rig(members: list, cfg, index, report: Report, motion, names, shards_lib) -> list:
+def _curate_rig(members: list, cfg, index, report: Report) -> list:
     """Runs the skeleton- and clip-level stages on one rig (one or more files); returns records."""
     src0, _, asset0 = members[0]
     skinned = asset0.num_vertices > 0

@@ -238,7 +238,7 @@ class Loader:
 
     # ---------------------------------------------------------------- iteration and resume
     def _make_iter(self):
-        import grain
+        import grain  # lazy: grain imports JAX; configs import this module (train.config) without
 
         ds = self.sampler.dataset(self._step).map(lambda item: self.batch_at(item[0]))
         threads = int(self.config.get("prefetch", 0))

@@ -102,7 +102,7 @@ class BalancedSampler:
 
     def dataset(self, start_step: int = 0):
         """`grain.MapDataset` whose element k is `(step, indices)` for step = start_step + k."""
-        import grain
+        import grain  # lazy: grain imports JAX; data.loader (so configs) import this without JAX
 
         return grain.MapDataset.range(int(start_step), MAX_STEPS).map(
             lambda step: (int(step), self[int(step)]))

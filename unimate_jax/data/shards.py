@@ -44,6 +44,8 @@ import numpy as np
 
 from unimate_jax.errors import UnimateError
 from unimate_jax.fileio import atomic_write_bytes, atomic_write_json
+from unimate_jax.motion import FeatureStats, MotionError
+from unimate_jax.names import FacingPair
 from unimate_jax.skeleton import Skeleton
 
 FORMAT = "unimate-shards"
@@ -99,7 +101,6 @@ def _facing_dict(facing) -> dict:
 
 
 def _facing_from_dict(d: dict):
-    from unimate_jax.names import FacingPair
     return FacingPair(d["right"], d["left"], d["source"], d["body_axis"])
 
 
@@ -173,8 +174,6 @@ def write_shards(records: Iterable[ClipRecord], out_dir, clips_per_shard: int = 
     Raises:
       ShardError on bad records or when there is no record at all.
     """
-    from unimate_jax.motion import FeatureStats, MotionError
-
     if clips_per_shard < 1:
         raise ShardError(f"clips_per_shard must be at least 1, got {clips_per_shard}")
     out = Path(out_dir)
@@ -364,7 +363,6 @@ class ShardedDataset:
     def stats(self):
         """The dataset's `motion.FeatureStats`."""
         if self._stats is None:
-            from unimate_jax.motion import FeatureStats
             self._stats = FeatureStats.load(self.path / self.manifest["stats"])
         return self._stats
 

@@ -17,11 +17,13 @@ bone's owner) and the child joint, so the skin bends across a joint instead of t
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 from pathlib import Path
 
 import numpy as np
 
+from unimate_jax.data import zoo
 from unimate_jax.errors import UnimateError
 from unimate_jax.io.asset import RiggedAsset
 from unimate_jax.io.gltf import save_gltf
@@ -196,10 +198,6 @@ def make_demo_asset(out_path=None, seed: int = DEMO_SEED) -> RiggedAsset:
 
     Writes a GLB to `out_path` when given (atomic). Returns the asset.
     """
-    import dataclasses
-
-    from unimate_jax.data import zoo
-
     rig = zoo.make_rig("quadruped", np.random.default_rng(seed), ["mixamo"])
     asset = dataclasses.replace(skin_rig(rig.skeleton), name="demo_quadruped")
     if out_path is not None:

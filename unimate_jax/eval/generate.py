@@ -21,6 +21,7 @@ import time
 from pathlib import Path
 from typing import Callable, Sequence
 
+from unimate_jax import io
 from unimate_jax.eval.splits import EvalPair, ProtocolError, Split
 from unimate_jax.fileio import atomic_write_json, atomic_write_text
 from unimate_jax.inference import batch
@@ -122,9 +123,9 @@ def generate(split: Split, pairs: Sequence[EvalPair], out, *, checkpoint=None, s
 
 def load_animator(checkpoint=None):
     """The `Animator` of a model file or training workdir (None: the bundled model)."""
-    # Imported here: they import JAX, which an evaluation whose clips all exist never needs.
+    # lazy: both import JAX, which a resumed `unimate evaluate` (every clip on disk) never needs
     from unimate_jax.inference.animator import Animator
-    from unimate_jax.train.export import resolve
+    from unimate_jax.train.export import resolve  # lazy: JAX (see above)
 
     return Animator(resolve(checkpoint))
 
@@ -133,7 +134,7 @@ def split_rigs(split: Split, face=None) -> list[tuple]:
     """(rig, skeleton, fps, face) of every rig of the split, face from
     `official.rig.face_or_sentinel`: `face` when given ("none": no facing alignment for all),
     else None (the rig's own facing pair) or "none" where its joint names give no pair."""
-    from unimate_jax import io
+    # lazy: the `official` package imports JAX, which a resumed evaluate never needs
     from unimate_jax.official.rig import face_or_sentinel
 
     out = []

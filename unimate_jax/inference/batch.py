@@ -37,6 +37,7 @@ from unimate_jax import __version__, io
 from unimate_jax.errors import UnimateError
 from unimate_jax.fileio import atomic_write_json, json_hash
 from unimate_jax.family.request import Request
+from unimate_jax.inference.bundled import DEFAULT_MODEL
 from unimate_jax.metrics.foot_contact import mean_foot_contact
 
 FIELDS = ("asset", "prompt", "seed", "frames")
@@ -211,8 +212,6 @@ def model_identity(checkpoint=None) -> dict:
     name, size and mtime of every file under checkpoints/ (a new checkpoint changes it; hashing
     Orbax shards would cost as much as loading them). A missing path gets a hash that matches
     no sidecar, so the clips are sampled and the loader names the problem."""
-    from unimate_jax.inference.bundled import DEFAULT_MODEL
-
     path = Path(DEFAULT_MODEL if checkpoint is None else checkpoint).expanduser()
     name = "bundled" if checkpoint is None else str(checkpoint)
     if path.is_file():

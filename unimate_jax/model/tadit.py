@@ -25,6 +25,7 @@ from unimate_jax.model.conditioning import (AdaLNModulation, TextConditioner, Ti
 from unimate_jax.model.layers import MLP, RMSNorm, dense
 from unimate_jax.model.options import option
 from unimate_jax.model.rope import spec_rope_angles, temporal_angles
+from unimate_jax.model.toy import toy_inputs
 
 DTYPES = {"float32": jnp.float32, "bfloat16": jnp.bfloat16}
 
@@ -179,8 +180,6 @@ def root_rows_of(x, root_mask):
 def example_inputs(model_config, batch: int = 1, frames: int | None = None,
                    joints: int | None = None, text_len: int = 8, seed: int = 0):
     """Well-formed random inputs (numpy) for init, FLOP counts and benchmarks; see `toy.toy_inputs`."""
-    from unimate_jax.model.toy import toy_inputs
-
     return toy_inputs(model_config, batch, frames, joints, text_len, seed)
 
 

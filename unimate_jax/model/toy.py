@@ -3,6 +3,7 @@ from __future__ import annotations
 
 from typing import Sequence
 
+import jax
 import numpy as np
 
 from unimate_jax.data.batch import SkeletonBatch, build_skeleton_batch
@@ -67,8 +68,6 @@ def perturb_zero_params(params, seed: int = 0, scale: float = 0.3):
     At init the network is the identity with a zero output; tests and notebooks use this to get
     a non-trivial network in which every branch is exercised.
     """
-    import jax
-
     leaves, treedef = jax.tree.flatten(params)
     keys = jax.random.split(jax.random.key(seed), len(leaves))
     out = [scale * jax.random.normal(k, x.shape, x.dtype) if not np.any(np.asarray(x)) else x

@@ -20,6 +20,7 @@ import numpy as np
 
 from unimate_jax.animation import Animation
 from unimate_jax.config_loading import model_section
+from unimate_jax.io import load
 from unimate_jax.official.rig import (OfficialRigError, Rig, build_rig, depths, hop_distances,
                                       relations, spectral_coordinates)
 from unimate_jax.official.representation import WINDOW
@@ -38,7 +39,6 @@ def load_asset(asset) -> tuple[object, float]:
     if isinstance(asset, Animation):
         return asset.skeleton, asset.fps
     if isinstance(asset, (str, os.PathLike)):
-        from unimate_jax.io import load
         loaded = load(asset)
         fps = loaded.animations[0].fps if loaded.animations else 30.0
         return loaded.skeleton, fps

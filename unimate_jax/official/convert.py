@@ -15,6 +15,8 @@ import re
 from unimate_jax.errors import UnimateError
 from unimate_jax.official import model_file
 from unimate_jax.official.checkpoint import read_state_dict
+from unimate_jax.official.family import model_config
+from unimate_jax.official.params import check_state_dict
 from unimate_jax.official.stats import load_stats
 
 _STEP_RE = re.compile(r"^checkpoint_step_(\d+)\.pt$")
@@ -51,9 +53,6 @@ def convert(exp_dir, out, step: int | None = None, raw_weights: bool = False) ->
 
     EMA weights (as official inference runs) unless `raw_weights` or the checkpoint has none;
     every error is a one-line `UnimateError` and leaves `out` untouched."""
-    from unimate_jax.official.family import model_config
-    from unimate_jax.official.params import check_state_dict
-
     exp_dir = pathlib.Path(exp_dir)
     if not exp_dir.is_dir():
         raise ConvertError(f"experiment folder not found: {exp_dir}")

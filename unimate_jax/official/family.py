@@ -15,6 +15,7 @@ from typing import Any
 import ml_collections
 
 from unimate_jax.errors import UnimateError
+from unimate_jax.model.config import apply_variants, base_config, validate_model_config
 
 FAMILIES = ("mixamo_f60", "uniml3d_f60_preview", "uniml3d_f60_v2", "uniml3d_f60_v2_full_cross_attn")
 
@@ -119,8 +120,6 @@ def model_config(official: dict) -> ml_collections.ConfigDict:
 
     Raises FamilyError naming the key whose value this implementation cannot reproduce.
     """
-    from unimate_jax.model.config import base_config, validate_model_config
-
     m = _checked_model_json(official)
     ds = official.get("dataset")
     if not isinstance(ds, dict):
@@ -180,8 +179,6 @@ def model_config(official: dict) -> ml_collections.ConfigDict:
 
 def released_config(official: dict, arg: str = ""):
     """`configs/released/*.py` entry point: the family's config plus model variants (bf16, fused, ...)."""
-    from unimate_jax.model.config import apply_variants
-
     config = model_config(official)
     sampling = official.get("sampling") or {}
     if sampling.get("cfg_scale") is not None:

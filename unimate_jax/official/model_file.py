@@ -26,6 +26,8 @@ import numpy as np
 
 from unimate_jax.errors import UnimateError
 from unimate_jax.fileio import json_hash
+from unimate_jax.official.family import OfficialModel, model_config
+from unimate_jax.official.params import from_state_dict
 
 FORMAT = "unimate-official-model/1"
 FORMAT_PREFIX = "unimate-official-model/"
@@ -166,9 +168,6 @@ def read(path) -> tuple[dict, "OrderedDict[str, np.ndarray]", dict]:
 
 def load(path):
     """A converted released checkpoint -> `official.OfficialModel` (our params, stats, family)."""
-    from unimate_jax.official.family import OfficialModel, model_config
-    from unimate_jax.official.params import from_state_dict
-
     meta, tensors, stats = read(path)
     config = model_config(meta["official_config"])
     if config.family != meta.get("family"):

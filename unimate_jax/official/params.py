@@ -12,10 +12,12 @@ from __future__ import annotations
 
 from collections import OrderedDict
 
+import jax
 import numpy as np
 
 from unimate_jax.errors import UnimateError
 from unimate_jax.model.options import option
+from unimate_jax.model.tadit import TADiT, param_shapes
 
 
 class ParamsError(UnimateError, ValueError):
@@ -283,10 +285,6 @@ def from_state_dict(tensors: dict, mc) -> dict:
 
 def _check_tree(params, mc) -> None:
     """The converted tree must be exactly the one our TADiT builds for `mc` (paths and shapes)."""
-    import jax
-
-    from unimate_jax.model.tadit import TADiT, param_shapes
-
     want = {jax.tree_util.keystr(p): tuple(x.shape)
             for p, x in jax.tree_util.tree_flatten_with_path(param_shapes(TADiT(mc)))[0]}
     got = {jax.tree_util.keystr(p): tuple(np.shape(x))

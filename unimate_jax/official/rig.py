@@ -24,6 +24,9 @@ import numpy as np
 
 from unimate_jax import rotations as rot
 from unimate_jax.errors import UnimateError
+from unimate_jax.kinematics import forward_kinematics
+from unimate_jax.names import facing_pair, standardize
+from unimate_jax.official import names as official_names
 from unimate_jax.skeleton import Skeleton
 
 MIN_JOINTS = 5            # smallest rig the released models accept
@@ -110,7 +113,6 @@ def facing_rotation(positions, right: int, left: int, body_axis: bool = False):
 
 def world_positions(parents, local_rot, local_trans):
     """(..., J, 3) forward kinematics in numpy float64 (parents[0] == 0, BFS order)."""
-    from unimate_jax.kinematics import forward_kinematics
     return forward_kinematics(np.asarray(parents), np.asarray(local_rot, np.float64),
                               np.asarray(local_trans, np.float64))[1]
 
@@ -288,7 +290,6 @@ def facing_indices(skeleton: Skeleton, order: np.ndarray, face=None) -> tuple[in
         if r == l:
             raise OfficialRigError(f"facing joints must differ, got {face[0]!r} twice")
         return int(new_of_old[r]), int(new_of_old[l]), False
-    from unimate_jax.names import facing_pair, standardize
     pair = facing_pair(standardize(names), names)
     if pair.right is None or pair.left is None:
         raise NoFacingPairError("no facing pair found in the rig's joint names (no mirrored "
@@ -358,8 +359,7 @@ def build_rig(skeleton: Skeleton, fps: float, stats: dict, family: str, slots: i
     rate, step = frame_step(fps)
     names = tuple(skeleton.names[i] for i in order)
     if clean_names is None:
-        from unimate_jax.official.names import clean_names as _clean
-        cleaned = tuple(_clean(names))
+        cleaned = tuple(official_names.clean_names(names))
     else:
         cleaned = tuple(str(clean_names[i]) for i in order)
     return Rig(skeleton=skeleton, order=order, names=names, clean_names=cleaned, parents=parents,

@@ -33,6 +33,7 @@ import json
 
 import jax
 import jax.numpy as jnp
+import ml_collections
 import numpy as np
 
 from unimate_jax.config_loading import fix_tuples, model_section
@@ -57,8 +58,6 @@ def velocity(mc):
 @functools.lru_cache(maxsize=16)
 def _sampler(cfg_json: str, solver: str, guided_: bool, atol: float, rtol: float):
     """jit(run(params, cond, noise, ts, cfg_scale, known, mask) -> (x, info)) for one config."""
-    import ml_collections
-
     mc = ml_collections.ConfigDict(json.loads(cfg_json))
     fix_tuples(mc)
     v = velocity(mc)

@@ -20,6 +20,8 @@ from typing import Sequence
 import numpy as np
 
 from unimate_jax.errors import UnimateError
+from unimate_jax.text.encoder import TextEncoder
+from unimate_jax.text.errors import TextEncoderError
 
 ENV = "UNIMATE_TEXT_ENCODER"
 HUB_ID = "google/flan-t5-base"
@@ -76,8 +78,6 @@ class FlanT5:
         path = resolve(directory)
         if width is not None:
             check_width(path, int(width))
-        from unimate_jax.text.encoder import TextEncoder
-        from unimate_jax.text.errors import TextEncoderError
 
         try:
             encoder = TextEncoder.from_pretrained(path)

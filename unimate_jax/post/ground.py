@@ -28,6 +28,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from unimate_jax import kinematics
+
 GROUND_RAMP = 10  # frames (1/3 s at 30 fps) over which a free run's shift fades in from a held frame
 _MIN_RUN = 4  # free runs shorter than this have no floor of their own (only the no-penetration raise)
 
@@ -69,8 +71,6 @@ def clamp_to_ground(animation, ground: float | None = None, up: int = 1, *, hold
     Returns:
       (clip, lift) with lift (T,) the per-frame amount added to the root height (0 where held).
     """
-    from unimate_jax import kinematics
-
     skel = animation.skeleton
     level = float(skel.rest_positions[:, up].min()) if ground is None else float(ground)
     pos = kinematics.world_positions(animation)
@@ -122,8 +122,6 @@ def raise_out_of_floor(animation, level: float, transform, frames=None, hold_roo
     `transform`, a `motion.CanonicalTransform`) raised to it along the canonical up axis; for
     edits made after grounding (the seam blends of chained clips). Only the root moves; frames
     in `hold_root` (T,) bool and outside `frames` (indices; default all) are left as they are."""
-    from unimate_jax import kinematics
-
     t = animation.num_frames
     sel = np.zeros(t, bool)
     sel[np.arange(t) if frames is None else np.asarray(frames, int)] = True
@@ -146,8 +144,6 @@ def rig_ground_level(rig, clip=None) -> float:
     clip: a source-frame `Animation` on the rig's skeleton (the motion an application holds
     values of): its floor. None: the floor of the asset's first clip when it has one, else the
     canonical rest pose's lowest joint."""
-    from unimate_jax import kinematics
-
     if clip is None:
         clips = getattr(getattr(rig, "asset", None), "animations", None) or []
         if clips and clips[0].num_frames > 0 and clips[0].skeleton.num_joints == rig.num_joints:

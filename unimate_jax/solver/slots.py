@@ -7,13 +7,13 @@ slot count compiles the sampler again, so counts round up to a multiple.
 """
 from __future__ import annotations
 
+import jax
+
 
 def default_slot_multiple() -> int:
     """The rounding of the integrated slots, a trade of compiles against padded work: on CPU a
     large clip takes minutes and its compile seconds, so the count is exact (1); on an
     accelerator a clip takes seconds, so counts share multiples of 8."""
-    import jax   # the backend is only known once JAX loads; this module stays importable without
-
     return 1 if jax.default_backend() == "cpu" else 8
 
 

@@ -21,6 +21,7 @@ from typing import Sequence
 import jax
 import jax.numpy as jnp
 import numpy as np
+from tokenizers import Tokenizer
 
 from unimate_jax.fileio import json_hash
 from unimate_jax.text import bert, t5
@@ -61,6 +62,7 @@ def resolve_checkpoint(name_or_path: str | os.PathLike) -> tuple[Path, str]:
         raise TextEncoderError(f"text encoder directory {text!r} does not exist")
     repo = HUB_ALIASES.get(text, text)
     try:
+        # lazy, inside the try: only hub ids need it, and a broken hub install is one error line
         from huggingface_hub import snapshot_download
 
         try:  # a previous download is enough; no network round trip
@@ -146,8 +148,6 @@ class _FastTokenizer:
     the encoder uses, without importing transformers (about 5 s on these CPUs)."""
 
     def __init__(self, directory: Path):
-        from tokenizers import Tokenizer
-
         self._tok = Tokenizer.from_file(str(directory / "tokenizer.json"))
         self._tok.no_padding()
         config = directory / "tokenizer_config.json"
@@ -167,7 +167,7 @@ def _load_tokenizer(directory: Path):
     """The fast `tokenizers` path when the checkpoint has tokenizer.json, else transformers."""
     if (directory / "tokenizer.json").is_file():
         return _FastTokenizer(directory)
-    from transformers import AutoTokenizer
+    from transformers import AutoTokenizer  # lazy: seconds to import, only without tokenizer.json
 
     return AutoTokenizer.from_pretrained(str(directory))
 

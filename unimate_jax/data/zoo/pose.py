@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from unimate_jax import kinematics
 from unimate_jax import rotations as rot
 from unimate_jax.animation import Animation
 from unimate_jax.data.zoo.rigs import ZooRig
@@ -36,7 +37,6 @@ class Pose:
             return anim  # bolted to the floor
         # Scripted poses (crouches, lying down) may dip below the floor: lift those frames so the
         # lowest joint touches y = 0; frames already above it (flight phases) are untouched.
-        from unimate_jax import kinematics
         low = kinematics.world_positions(anim)[..., 1].min(axis=1)
         root = self.root.copy()
         root[:, 1] += np.maximum(0.0, -low)

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Sequence
 
 import numpy as np
+from tqdm import tqdm
 
 from unimate_jax.data.zoo.clips import make_clip
 from unimate_jax.data.zoo.families import FAMILIES, FAMILY_BUILDERS, make_rig
@@ -23,6 +24,7 @@ from unimate_jax.data.zoo.motions import FAMILY_MOTIONS
 from unimate_jax.data.zoo.naming import NAME_STYLES
 from unimate_jax.data.zoo.rigs import ZooRig, ZooError
 from unimate_jax.fileio import atomic_write_json
+from unimate_jax.io.bvh import save_bvh
 
 
 def _rng(seed: int, family: str, *ids: int) -> np.random.Generator:
@@ -74,7 +76,6 @@ def make_zoo(out_dir, families: Sequence[str] | None = None, clips_per_family: i
     for style in name_styles or ():
         if style not in NAME_STYLES:
             raise ZooError(f"unknown naming style {style!r}; choose from {', '.join(NAME_STYLES)}")
-    from unimate_jax.io.bvh import save_bvh
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -88,7 +89,6 @@ def make_zoo(out_dir, families: Sequence[str] | None = None, clips_per_family: i
             jobs.append((family, (i + i // m) % n_var, i, motions[i % m]))
     bar = None
     if progress:
-        from tqdm import tqdm
         bar = tqdm(total=len(jobs), desc="zoo", unit="clip")
     rigs: dict[tuple[str, int], ZooRig] = {}
     captions, rows = {}, []
