@@ -33,10 +33,10 @@ import json
 
 import jax
 import jax.numpy as jnp
+import ml_collections
 import numpy as np
 
-from unimate_jax.config_loading import fix_tuples
-from unimate_jax.model.config import model_section
+from unimate_jax.config_loading import fix_tuples, model_section
 from unimate_jax.official.forward import COND_KEYS, apply
 from unimate_jax.solver import (SolverError, check_method, guided, integrate, linear_pin,
                                 linspace, slot_count, unconditional)
@@ -58,8 +58,6 @@ def velocity(mc):
 @functools.lru_cache(maxsize=16)
 def _sampler(cfg_json: str, solver: str, guided_: bool, atol: float, rtol: float):
     """jit(run(params, cond, noise, ts, cfg_scale, known, mask) -> (x, info)) for one config."""
-    import ml_collections
-
     mc = ml_collections.ConfigDict(json.loads(cfg_json))
     fix_tuples(mc)
     v = velocity(mc)
