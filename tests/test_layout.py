@@ -112,14 +112,7 @@ def test_the_checker_sees_function_level_and_relative_imports(tmp_path, monkeypa
 # --help`, `inspect`, `preview` or a resumed `evaluate`).
 
 MAX_INNER_IMPORTS = 60
-# Files whose lazy imports of the package's own modules have no comment yet: they belong to a
-# change in progress elsewhere (the command line, training). `test_the_uncommented_list_is_current`
-# fails once one of them is clean, so the list only shrinks.
-UNCOMMENTED = {"unimate_jax/cli/animate.py", "unimate_jax/cli/applications.py",
-               "unimate_jax/cli/common.py", "unimate_jax/cli/convert.py",
-               "unimate_jax/cli/evaluate.py", "unimate_jax/cli/export.py",
-               "unimate_jax/cli/sample.py", "unimate_jax/cli/train.py",
-               "unimate_jax/train/metrics.py"}
+
 
 
 def _module_name(path: Path) -> tuple[str, bool]:
@@ -271,16 +264,10 @@ def test_few_imports_inside_functions_each_saying_why():
         f"{len(inner)} imports inside functions (at most {MAX_INNER_IMPORTS}: move them to the "
         "module top unless they keep JAX or a heavy package out of a fast command):\n"
         + "\n".join(inner))
-    missing = [x for file, lines in _uncommented_inner_imports().items() if file not in UNCOMMENTED
-               for x in lines]
+    missing = [x for lines in _uncommented_inner_imports().values() for x in lines]
     assert not missing, ("imports of the package's own modules inside functions without a comment "
                          "saying why they are lazy (on the line or the line before):\n"
                          + "\n".join(missing))
-
-
-def test_the_uncommented_list_is_current():
-    clean = sorted(UNCOMMENTED - set(_uncommented_inner_imports()))
-    assert not clean, f"these files say why each lazy import is lazy now; drop them from UNCOMMENTED: {clean}"
 
 
 def test_the_new_checkers_see_circles_private_names_and_bare_lazy_imports(tmp_path, monkeypatch):

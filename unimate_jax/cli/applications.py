@@ -19,6 +19,7 @@ import sys
 import time
 
 from unimate_jax import applications as apps
+from unimate_jax.applications.windows import describe
 from unimate_jax import io, joint_groups
 from unimate_jax.cli.common import (CommandError, check_input, check_output, check_preview,
                                     common_args, load_animator, output_paths, positive,
@@ -136,8 +137,6 @@ def set_progress(animator, args, t0: float) -> None:
 def print_windows(plan, clips, describe_again: bool = True) -> None:
     """The windows of a long clip (unless printed before sampling) and the join measure at each
     seam; nothing for one window."""
-    from unimate_jax.applications.windows import describe
-
     if len(plan.starts) == 1:
         return
     if describe_again:

@@ -7,14 +7,18 @@ Bad arguments raise `CommandError`, which `cli.main` prints as one `error:` line
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import pathlib
 import sys
 import time
 
+import numpy as np
+
 from unimate_jax.caches import cache_root
 from unimate_jax.errors import UnimateError
 from unimate_jax.inference.batch import PairsError, check_asset, print_foot_lock  # noqa: F401
+from unimate_jax.inference.bundled import NPZ_ERRORS, convert_first, is_default
 
 OUTPUT_SUFFIXES = (".bvh", ".glb")
 
@@ -80,6 +84,7 @@ def check_preview(path, n: int = 1, flag: str = "--preview") -> list[pathlib.Pat
     if preview.is_dir():
         raise CommandError(f"{flag} {preview} is a folder; give a file name, e.g. "
                            f"{preview / 'preview.gif'}")
+    # lazy: matplotlib (the preview module) stays out of commands without --preview
     from unimate_jax.preview import PreviewError, check_output
 
     try:
@@ -144,8 +149,6 @@ def common_args(p: argparse.ArgumentParser) -> None:
 def checkpoint_arg(text: str):
     """The argparse type of --checkpoint: `default` -> None (the bundled model); an official
     experiment folder or `.pt` is refused here, before any work, with its `unimate convert` line."""
-    from unimate_jax.inference.bundled import convert_first, is_default
-
     if is_default(text):
         return None
     official = convert_first(text)
@@ -179,11 +182,11 @@ def enable_compilation_cache(config=None, min_compile_time_s: float | None = Non
 
 def load_model_file(checkpoint):
     """The ModelFile of --checkpoint: None (the bundled model), a model file or a workdir."""
-    # Imported here: JAX after the arguments are checked, the trainer (Orbax) only for a workdir.
+    # lazy: JAX after the arguments are checked, the trainer (Orbax) only for a workdir
     from unimate_jax.inference import model_file
 
     if checkpoint is not None and pathlib.Path(checkpoint).expanduser().is_dir():
-        from unimate_jax.train.export import from_workdir
+        from unimate_jax.train.export import from_workdir  # lazy: the trainer (Orbax)
 
         return from_workdir(pathlib.Path(checkpoint).expanduser())
     return model_file.resolve(checkpoint)
@@ -202,9 +205,9 @@ def load_animator(args, skeletons=()):
     t0 = time.perf_counter()
     # Imported here, after the arguments and paths are checked (bad input fails before JAX
     # loads), and timed: the `imports` stage of the `time:` line.
-    import jax  # noqa: F401  (the largest import)
+    import jax  # noqa: F401  (lazy: the largest import, after the arguments are checked)
 
-    from unimate_jax.inference.animator import Animator
+    from unimate_jax.inference.animator import Animator  # lazy: imports JAX
 
     t1 = time.perf_counter()
     mf = load_model_file(args.checkpoint)
@@ -267,11 +270,6 @@ def model_family(checkpoint) -> str:
     path = pathlib.Path(checkpoint).expanduser()
     if not path.is_file() or path.suffix.lower() != ".npz":
         return "paper"
-    import json
-
-    import numpy as np
-
-    from unimate_jax.inference.bundled import NPZ_ERRORS
     try:
         with np.load(path, allow_pickle=False) as z:
             if "meta" not in z.files:
@@ -302,7 +300,7 @@ def check_official_args(args) -> None:
     if getattr(args, "root_trajectory", None):
         raise CommandError("--root-trajectory is not supported for converted models (their root "
                            "path is integrated from the velocity channels, as officially)")
-    from unimate_jax.official.text import resolve
+    from unimate_jax.official.text import resolve  # lazy: official imports JAX
 
     resolve(getattr(args, "text_encoder", None))   # names what is missing before any work
 
@@ -314,18 +312,19 @@ def load_official(args, skeletons=()):
     skeletons: (skeleton, fps[, label[, face]]) checked against the model's capacity, facing
     (`face`, default --face) and normalization before the text encoder loads."""
     t0 = time.perf_counter()
-    import jax  # noqa: F401
+    import jax  # noqa: F401  (lazy, timed: the `imports` stage)
 
+    # lazy (each): the released family and the Animator import JAX, after the arguments are checked
     from unimate_jax import official
-    from unimate_jax.inference.animator import Animator
-    from unimate_jax.official.condition import model_limits
-    from unimate_jax.official.released import ReleasedFamily, check_rig
-    from unimate_jax.official.text import FlanT5
+    from unimate_jax.inference.animator import Animator  # lazy
+    from unimate_jax.official.condition import model_limits  # lazy
+    from unimate_jax.official.released import ReleasedFamily, check_rig  # lazy
+    from unimate_jax.official.rig import OfficialRigError  # lazy
+    from unimate_jax.official.text import FlanT5  # lazy
 
     t1 = time.perf_counter()
     model = official.load(pathlib.Path(args.checkpoint).expanduser())
     face = face_pair(args)
-    from unimate_jax.official.rig import OfficialRigError
     for skeleton, fps, *extra in skeletons:
         try:
             check_rig(model, skeleton, fps, args.normalization, extra[1] if len(extra) > 1 else face)

@@ -25,8 +25,9 @@ def main(argv=None) -> int:
         raise CommandError(f"--out {args.out!r}: model files end in .npz")
     check_writable(out)
 
+    # lazy: the converter imports JAX; `unimate convert --help` does not
     from unimate_jax.official.convert import convert
-    from unimate_jax.official.model_file import read_meta
+    from unimate_jax.official.model_file import read_meta  # lazy: as above
 
     t0 = time.perf_counter()
     path = convert(args.exp_dir, out, step=args.step, raw_weights=args.raw_weights)

@@ -48,14 +48,15 @@ def converted_setup(args) -> tuple[dict, object]:
                             "alignment on every rig) or no --face (each rig's own pair, no "
                             "facing alignment where its names give none)")
     common.check_official_args(args)
-    from unimate_jax.official.text import resolve
+    from unimate_jax.official.text import resolve  # lazy: official imports JAX (a resumed evaluate does not)
 
     settings = {"normalization": args.normalization, "solver": args.solver, "face": face,
                 "text_encoder": str(resolve(args.text_encoder).resolve())}
 
     def load(split):
+        # lazy: only when clips are to be sampled (a resumed evaluate imports no JAX)
         from unimate_jax.eval.generate import split_rigs
-        from unimate_jax.official.released import AUTO_FACE
+        from unimate_jax.official.released import AUTO_FACE  # lazy: as above
 
         rigs = split_rigs(split, face)   # each rig's face: its own pair or the sentinel
         sentinel = [rig.name for rig, _, _, f in rigs if f != face]

@@ -23,7 +23,7 @@ def main(argv=None) -> int:
         raise CommandError(f"--out {args.out!r}: model files end in .npz")
 
     t0 = time.perf_counter()
-    from unimate_jax.train import official
+    from unimate_jax.train import official  # lazy: the trainer imports JAX and Orbax
     if official.is_official_workdir(args.workdir):   # a fine-tuned released model: converted format
         out = official.export(args.workdir, args.out, args.step)
         print(f"wrote {out}: converted model file ({out.stat().st_size / 1e6:.1f} MB, "

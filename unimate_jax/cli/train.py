@@ -7,10 +7,13 @@ from __future__ import annotations
 
 import argparse
 
+import ml_collections
+
 from unimate_jax.cli.common import enable_compilation_cache
 from unimate_jax.config_loading import apply_overrides, load_config
 from unimate_jax.errors import UnimateError
 from unimate_jax.model.config import validate_model_config
+from unimate_jax.train.config import add_sections
 from unimate_jax.train.loop import train_and_evaluate
 
 
@@ -53,14 +56,10 @@ def config_from_args(args):
     if args.config:
         config = load_config(args.config)
     elif args.init_from:   # the model comes from the file; run sections from their defaults
-        import ml_collections
-
-        from unimate_jax.train.config import add_sections
         config = add_sections(ml_collections.ConfigDict())
     else:
         raise UnimateError("unimate train needs --config (or --init-from MODEL.npz)")
     if args.init_from and "model" in config and "train" not in config:
-        from unimate_jax.train.config import add_sections
         add_sections(config)    # configs/released/<family>.py has no run sections
     apply_overrides(config, args.set)
     if args.steps is not None:
@@ -84,7 +83,7 @@ def main(argv=None) -> int:
     if config.train.get("compilation_cache", True):
         enable_compilation_cache(config)
     if args.init_from:
-        from unimate_jax.train.official import finetune
+        from unimate_jax.train.official import finetune  # lazy: imports JAX
         finetune(config, args.workdir, args.init_from, text_encoder=args.text_encoder,
                  normalization=args.normalization)
         return 0

@@ -7,6 +7,8 @@ import pathlib
 import sys
 from typing import Mapping, TextIO
 
+from unimate_jax.fileio import atomic_write_text
+
 # Printed first, in this order; any other key follows alphabetically.
 _ORDER = ("loss", "loss_mse", "loss_geo", "loss_smooth", "grad_norm", "param_norm", "lr",
           "clips_per_s", "tokens_per_s", "steps_per_s")
@@ -83,7 +85,6 @@ def _truncate(path: pathlib.Path, last_step: int) -> None:
     A final line cut short by a kill mid-write is dropped too; any other line that does not
     parse is kept as it is (it is not ours to judge).
     """
-    from unimate_jax.fileio import atomic_write_text
 
     lines = path.read_text(encoding="utf-8").splitlines(keepends=True)
     kept = []
