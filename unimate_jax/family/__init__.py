@@ -15,7 +15,14 @@ release; the `inference.Animator` drives either through the same calls:
                                         (its grid, CFG policy, method) -> features per request;
                                         info: compile and sample seconds, solver evaluations
   decode(x_row, request, foot_lock) -> (Animation, FootLockReport | None)
-                                        the motion codec back to the asset's frame
+                                        the motion codec back to the asset's frame (through
+                                        the request's frame, held values exact)
+  clip_frame(rig, clip, frame), known_features(rig, clip, frame), rest_frame(rig),
+  ground_level(rig, clip), raise_blend(request, clip, frames, hold_root)
+                                        the codec of held values the applications use
+                                        (keyframes, editing, windows, chains)
+  rig_summary(rig), facing_summary(rig), model_summary(), solver_name
+                                        what the commands print
 
 Implementations: `family.paper.PaperFamily` (the bundled default, configs/paper.py, tiny,
 default) and `official.released.ReleasedFamily` (the four converted released families).
