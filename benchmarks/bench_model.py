@@ -43,7 +43,8 @@ def bench(spec: str, batch: int, frames: int | None, joints: int | None, steps: 
     params = init_params(model, jax.random.key(0), joints=jb)
     n_params = sum(int(np.prod(x.shape)) for x in jax.tree.leaves(params))
     x, tau, skel, text, tmask, fmask, drop = example_inputs(mc, batch, frames, jb)
-    # the DESIGN.md comparison point: J real joints padded to the bucket
+    # the comparison point of docs/performance.md ("Against the official PyTorch implementation"):
+    # J real joints padded to the bucket
     skel = skel.replace(joint_mask=skel.joint_mask & (np.arange(jb) < real_joints)[None])
     inputs = (x, tau, skel, text, tmask, fmask, drop)
     res = dict(config=spec, params=n_params, batch=batch, frames=frames, joints=real_joints, bucket=jb)

@@ -130,9 +130,10 @@ def common_args(p: argparse.ArgumentParser) -> None:
                         "export`) or a converted released model (.npz from `unimate convert`, "
                         "docs/released.md); default (or 'default'): the bundled model")
     p.add_argument("--foot-lock", action="store_true",
-                   help="pin planted feet (contact joints from the joint names, DLS IK over up to "
-                        "three parents; held keyframes and joints are left exact) and print skate "
-                        "before -> after per clip")
+                   help="pin planted feet (feet: the joints named as feet plus every other limb's "
+                        "lowest end effector that reaches the ground in the clip; contacts by "
+                        "height and speed; DLS IK over up to three parents; held keyframes and "
+                        "joints are left exact) and print skate before -> after per clip")
     p.add_argument("--precision", choices=("float32", "bfloat16"),
                    help="compute dtype of the sampler (default: the model's, float32); bfloat16 "
                         "runs the matmuls in bf16 with float32 accumulation: faster for large "
