@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-.PHONY: setup setup-test demo test test-slow bench gpu-wheels clean
+.PHONY: setup setup-test demo test test-slow doc-examples bench gpu-wheels clean
 
 $(BIN)/activate:
 	$(PYTHON) -m venv $(VENV)
@@ -43,6 +43,11 @@ test: setup-test
 # that is "no slow checks here", not a failure, so only other non-zero codes fail the target.
 test-slow: setup-test
 	$(BIN)/python -m pytest -m slow; rc=$$?; if [ $$rc -eq 5 ]; then echo "no tests are marked slow"; else exit $$rc; fi
+
+# Rerun the commands of the docs' marked example blocks and rewrite the blocks with what they
+# print (benchmarks/doc_examples.py; `make test-slow` checks them without writing).
+doc-examples: setup
+	$(BIN)/python benchmarks/doc_examples.py --write
 
 # The one package benchmarks/gpu_check.sh needs that the GPU machines' image lacks (they cannot
 # reach PyPI): downloaded here, carried there.

@@ -58,3 +58,14 @@ def test_documented_block_matches_the_command(name):
     assert not problems, (f"{docx.EXAMPLES[name].doc} drifted from `{docx.EXAMPLES[name].command}` "
                           "(rerun `python benchmarks/doc_examples.py --write` after checking why):\n"
                           + "\n".join(problems))
+
+
+def test_readme_lists_every_command():
+    """README's command table has a row for every command `unimate` dispatches (cli.COMMANDS)."""
+    from unimate_jax.cli import COMMANDS
+
+    readme = (ROOT / "README.md").read_text()
+    rows = {line.split("`")[1].split()[1] for line in readme.splitlines()
+            if line.startswith("| `unimate ") and len(line.split("`")[1].split()) > 1}
+    assert sorted(set(COMMANDS) - rows) == [], "commands missing from README's table"
+    assert sorted(rows - set(COMMANDS)) == [], "README rows for commands that do not exist"
