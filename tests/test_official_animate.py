@@ -320,6 +320,10 @@ def test_one_window_is_at_most_60_frames(workspace, tmp_path, capsys):
     assert got.num_frames == 71
     identity = np.broadcast_to([1.0, 0, 0, 0], got.rotations[0].shape)
     assert _same_rotations(got.rotations[0], identity) and _same_rotations(got.rotations[70], identity)
+    short = tmp_path / "short.bvh"   # one window of 40 frames: the first 40 of the 60
+    assert cli.main(["animate", "--asset", rig, "--frames", "40", "--single-window", "--prompt",
+                     "walk", "--out", str(short)] + common) == 0
+    assert io.load(short).animations[0].num_frames == 40
 
 
 def test_dopri5_solver_runs_the_official_adaptive_sampler(workspace, tmp_path, capsys):
