@@ -319,3 +319,18 @@ def test_an_existing_folder_where_a_file_is_expected(capsys, tmp_path, flag):
                      "--preview", files["--preview"], "--checkpoint", tmp_path / "nope.npz")
     lines = err.strip().splitlines()
     assert rc == 2 and len(lines) == 1 and lines[0].startswith(f"error: {flag} {folder} is a folder; "), lines
+
+
+@pytest.mark.parametrize("flags, message", [
+    (["--solver", "dopri5"], "--solver dopri5 is the released models' adaptive sampler"),
+    (["--normalization", "mixamo"], "--normalization selects one of a converted model's"),
+    (["--face", "a,b"], "--face sets a converted model's facing pair"),
+    (["--text-encoder", "."], "--text-encoder is a converted model's FLAN-T5 folder")])
+def test_converted_only_options_are_refused_for_the_bundled_model(capsys, tmp_path, flags, message):
+    """A flag the paper family cannot serve is one error line before JAX loads, nothing written."""
+    out = tmp_path / "a.glb"
+    rc, stdout, err = run(capsys, "animate", "--asset", DEMO_GLB, "--prompt", "walks",
+                          "--out", out, *flags)
+    lines = err.strip().splitlines()
+    assert rc == 2 and len(lines) == 1 and lines[0].startswith("error: " + message), lines
+    assert not out.exists()

@@ -203,6 +203,7 @@ def load_animator(args, skeletons=()):
     if model_family(args.checkpoint) == "released":
         check_official_args(args)
         return load_official(args, skeletons() if callable(skeletons) else skeletons)
+    check_paper_args(args)
     t0 = time.perf_counter()
     # Imported here, after the arguments and paths are checked (bad input fails before JAX
     # loads), and timed: the `imports` stage of the `time:` line.
@@ -293,6 +294,27 @@ def face_pair(args):
     if len(parts) != 2 or not all(parts):
         raise CommandError(f"--face {args.face!r}: expected RIGHT,LEFT (two joint names)")
     return tuple(parts)
+
+
+# The converted models' options a paper-family model cannot serve, and why (one error line each).
+_PAPER_REFUSES = (
+    ("normalization", "--normalization selects one of a converted model's statistics sets; this "
+                      "model has its own"),
+    ("face", "--face sets a converted model's facing pair; this model reads it from the joint "
+             "names (`unimate inspect RIG` shows it)"),
+    ("text_encoder", "--text-encoder is a converted model's FLAN-T5 folder; this model's text "
+                     "encoder is named by its own config"),
+    ("solver", "--solver dopri5 is the released models' adaptive sampler; this model samples "
+               "with Euler on its own time grid (--steps)"),
+)
+
+
+def check_paper_args(args) -> None:
+    """The converted models' options given with a paper-family model: refused up front."""
+    for name, why in _PAPER_REFUSES:
+        value = getattr(args, name, None)
+        if value and not (name == "solver" and value == "euler"):
+            raise CommandError(why)
 
 
 def check_official_args(args) -> None:

@@ -104,6 +104,8 @@ def main(argv=None) -> int:
     settings = loader = None
     if checkpoint is not None and model_family(checkpoint) == "released":
         settings, loader = converted_setup(args)
+    else:
+        common.check_paper_args(args)
     if args.text_model and not pathlib.Path(args.text_model).is_file():
         raise EvaluateError(f"--text-model not found: {args.text_model}")
     if args.data_dir and not pathlib.Path(args.data_dir).is_dir():
