@@ -356,17 +356,16 @@ def test_held_values_come_back_through_the_anchored_codec(workspace):
     frame anchored at its frame 10 (`clip_frame`, `known_features`) come back where they were
     in the asset's frame (rotations and root path), through the replacement Euler and the
     anchored decoder; an anchored encoding of the whole clip equals the official one."""
-    from unimate_jax import official
     from unimate_jax.applications.frames import frame_range
     from unimate_jax.family.request import Request
     from unimate_jax.inference import Animator
     from unimate_jax.official.released import ReleasedFamily
     from unimate_jax.official.representation import encode
-    from unimate_jax.official.text import FlanT5
 
-    model = official.load(workspace["models"]["mixamo_f60"])
-    family = ReleasedFamily(model, FlanT5.load(str(workspace["t5"]), width=WIDTH))
-    animator = Animator(family)
+    # The one loader: the file's metadata names the released family.
+    animator = Animator.load(workspace["models"]["mixamo_f60"], text_encoder=str(workspace["t5"]))
+    family = animator.family
+    assert isinstance(family, ReleasedFamily) and family.model.family == "mixamo_f60"
     prepared = animator.prepare(workspace["rig7"])
     source = animator.animate(prepared, "walk", steps=8)[0]
     rig = prepared.rig

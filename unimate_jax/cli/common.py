@@ -7,18 +7,15 @@ Bad arguments raise `CommandError`, which `cli.main` prints as one `error:` line
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import pathlib
 import sys
 import time
 
-import numpy as np
-
 from unimate_jax.caches import cache_root
 from unimate_jax.errors import UnimateError
 from unimate_jax.inference.batch import PairsError, check_asset, print_foot_lock  # noqa: F401
-from unimate_jax.inference.bundled import NPZ_ERRORS, convert_first, is_default
+from unimate_jax.inference.bundled import convert_first, is_default, model_family  # noqa: F401
 
 OUTPUT_SUFFIXES = (".bvh", ".glb")
 
@@ -261,26 +258,6 @@ def official_args(p: argparse.ArgumentParser, face_help: str = FACE_HELP) -> Non
                    help="flow ODE solver: the 50-point Euler grid (default) or the official "
                         "adaptive dopri5 (atol 1e-6, rtol 1e-3)")
     g.add_argument("--face", help=face_help)
-
-
-def model_family(checkpoint) -> str:
-    """The family of --checkpoint's model, from the file's own metadata (read with numpy, before
-    JAX): "released" for a converted released model, else "paper" (the bundled model, a model
-    file, a training workdir)."""
-    if checkpoint is None:
-        return "paper"
-    path = pathlib.Path(checkpoint).expanduser()
-    if not path.is_file() or path.suffix.lower() != ".npz":
-        return "paper"
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            if "meta" not in z.files:
-                return "paper"
-            meta = json.loads(bytes(z["meta"]).decode())
-    except NPZ_ERRORS:   # not ours to judge: the model loader names a damaged or foreign file
-        return "paper"
-    fmt = str(meta.get("format", "")) if isinstance(meta, dict) else ""
-    return "released" if fmt.startswith("unimate-official-model/") else "paper"
 
 
 def face_pair(args):

@@ -24,9 +24,14 @@ from typing import Sequence
 
 import numpy as np
 
+from unimate_jax import official
 from unimate_jax.family.paper import PaperFamily
 from unimate_jax.family.request import AnimateError, Request
 from unimate_jax.inference import model_file
+from unimate_jax.inference.bundled import model_family
+from unimate_jax.official.condition import model_limits
+from unimate_jax.official.released import ReleasedFamily
+from unimate_jax.official.text import FlanT5
 
 
 class Animator:
@@ -56,10 +61,25 @@ class Animator:
         self.reset()
 
     @classmethod
-    def load(cls, checkpoint=None, *, foot_lock: bool = False, **kw) -> "Animator":
-        """None: the bundled default model; a path: a model file written by `unimate export`; a
-        `ModelFile` (a training workdir: `Animator(train.export.from_workdir(workdir))`)."""
-        return cls(PaperFamily(model_file.resolve(checkpoint), **kw), foot_lock=foot_lock)
+    def load(cls, checkpoint=None, *, foot_lock: bool = False, text_encoder=None,
+             **options) -> "Animator":
+        """The Animator of a model, over the family its own metadata names (`bundled.model_family`).
+
+        None: the bundled default model; a path: a model file written by `unimate export`, or a
+        converted released model (`unimate convert`: the released family, its FLAN-T5 from
+        `text_encoder` or `$UNIMATE_TEXT_ENCODER`); a `ModelFile` (a training workdir:
+        `Animator(train.export.from_workdir(workdir))`). `options` go to the family
+        (`PaperFamily`: root_trajectory, ground_clamp, precision; `ReleasedFamily`:
+        normalization, solver, face, precision)."""
+        if model_family(checkpoint) == "released":
+            model = official.load(checkpoint)
+            text = FlanT5.load(text_encoder, width=model_limits(model)[2])
+            return cls(ReleasedFamily(model, text, source=str(checkpoint), **options),
+                       foot_lock=foot_lock)
+        if text_encoder is not None:
+            raise AnimateError("text_encoder= is a converted model's FLAN-T5 folder; this model's "
+                               "text encoder is named by its own config")
+        return cls(PaperFamily(model_file.resolve(checkpoint), **options), foot_lock=foot_lock)
 
     # ------------------------------------------------------------------ what the family says
     @property

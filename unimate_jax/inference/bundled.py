@@ -5,11 +5,15 @@ model in its manifest before (and without) loading it, and the commands check --
 before JAX loads."""
 from __future__ import annotations
 
+import json
+import os
 import pathlib
 import re
 import shlex
 import zipfile
 import zlib
+
+import numpy as np
 
 DEFAULT_MODEL = pathlib.Path(__file__).resolve().parents[1] / "assets" / "default_model.npz"
 DEFAULT_NAME = "default"   # `--checkpoint default`: the bundled model, as no --checkpoint
@@ -86,3 +90,23 @@ def unreadable(path, error: BaseException) -> str:
     detail = "" if cut else f": {error}"
     return (f"{path} is damaged or truncated (an unreadable .npz archive{detail}); download, "
             "export or convert it again")
+
+
+def model_family(checkpoint) -> str:
+    """The family of --checkpoint's model, from the file's own metadata (read with numpy, before
+    JAX): "released" for a converted released model, else "paper" (the bundled model, a model
+    file, a training workdir, a `ModelFile`)."""
+    if not isinstance(checkpoint, (str, os.PathLike)):
+        return "paper"
+    path = pathlib.Path(checkpoint).expanduser()
+    if not path.is_file() or path.suffix.lower() != ".npz":
+        return "paper"
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            if "meta" not in z.files:
+                return "paper"
+            meta = json.loads(bytes(z["meta"]).decode())
+    except NPZ_ERRORS:   # not ours to judge: the model loader names a damaged or foreign file
+        return "paper"
+    fmt = str(meta.get("format", "")) if isinstance(meta, dict) else ""
+    return "released" if fmt.startswith("unimate-official-model/") else "paper"
