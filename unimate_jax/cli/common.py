@@ -7,15 +7,17 @@ Bad arguments raise `CommandError`, which `cli.main` prints as one `error:` line
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import pathlib
 import sys
 import time
+from typing import Callable
 
 from unimate_jax.caches import cache_root
 from unimate_jax.errors import UnimateError
 from unimate_jax.inference.batch import PairsError, check_asset, print_foot_lock  # noqa: F401
-from unimate_jax.inference.bundled import convert_first, is_default, model_family  # noqa: F401
+from unimate_jax.inference.bundled import convert_first, is_default, model_family
 
 OUTPUT_SUFFIXES = (".bvh", ".glb")
 
@@ -192,15 +194,18 @@ def load_model_file(checkpoint):
 
 def load_animator(args, skeletons=()):
     """(Animator of --checkpoint, seconds of the imports, seconds of loading the checkpoint): the
-    family named by the file's own metadata (`model_family`), with --foot-lock, --precision and
-    the family's options (--root-trajectory; converted models: --text-encoder, --normalization,
-    --solver, --face, and `skeletons` (a list, or a function returning one) checked as
-    `load_official` says). The sampler compiles in ~1 s, so its executables are cached from
-    0.2 s on (the default floor is 1 s)."""
-    if model_family(args.checkpoint) == "released":
-        check_official_args(args)
-        return load_official(args, skeletons() if callable(skeletons) else skeletons)
-    check_paper_args(args)
+    family named by the file's own metadata (`family_options`), its options checked first.
+    skeletons: (skeleton, fps[, label[, face]]) rigs (a list, or a function returning one) that
+    a family which checks rigs before its text encoder loads checks (`load_official`)."""
+    family = family_options(args.checkpoint)
+    family.check(args)
+    return family.load(args, skeletons)
+
+
+def load_paper(args, skeletons=()):
+    """`load_animator` of a paper-family model (the bundled model, a model file, a workdir):
+    --foot-lock, --precision, --root-trajectory. The sampler compiles in ~1 s, so its
+    executables are cached from 0.2 s on (the default floor is 1 s)."""
     t0 = time.perf_counter()
     # Imported here, after the arguments and paths are checked (bad input fails before JAX
     # loads), and timed: the `imports` stage of the `time:` line.
@@ -311,6 +316,7 @@ def load_official(args, skeletons=()):
 
     skeletons: (skeleton, fps[, label[, face]]) checked against the model's capacity, facing
     (`face`, default --face) and normalization before the text encoder loads."""
+    skeletons = skeletons() if callable(skeletons) else skeletons
     t0 = time.perf_counter()
     import jax  # noqa: F401  (lazy, timed: the `imports` stage)
 
@@ -338,3 +344,32 @@ def load_official(args, skeletons=()):
                             precision=getattr(args, "precision", None))
     animator = Animator(family, foot_lock=getattr(args, "foot_lock", False))
     return animator, t1 - t0, time.perf_counter() - t1
+
+
+@dataclasses.dataclass(frozen=True)
+class FamilyOptions:
+    """What a model family takes from the command line; `family_options(checkpoint)` picks one
+    by the model file's own metadata (`inference.bundled.model_family`), so no command branches
+    on the family.
+
+    key_options: the family's flags that change a clip (resume keys of `unimate sample`);
+    empty_prompt: whether "" is a caption the model takes (the release's empty caption);
+    check(args): refuses the flags the family cannot serve, one line, before any work;
+    load(args, skeletons): `load_animator`'s work."""
+
+    name: str
+    key_options: tuple
+    empty_prompt: bool
+    check: Callable
+    load: Callable
+
+
+FAMILIES = {
+    "paper": FamilyOptions("paper", (), False, check_paper_args, load_paper),
+    "released": FamilyOptions("released", ("normalization", "solver", "face", "text_encoder"),
+                              True, check_official_args, load_official),
+}
+
+
+def family_options(checkpoint) -> FamilyOptions:
+    return FAMILIES[model_family(checkpoint)]

@@ -20,7 +20,7 @@ import json
 import pathlib
 
 from unimate_jax.cli import common
-from unimate_jax.cli.common import CommandError, enable_compilation_cache, model_family, positive
+from unimate_jax.cli.common import CommandError, enable_compilation_cache, positive
 from unimate_jax.eval import protocol
 from unimate_jax.fileio import atomic_write_text
 
@@ -70,6 +70,16 @@ def converted_setup(args) -> tuple[dict, object]:
     return settings, load
 
 
+def paper_setup(args) -> tuple[None, None]:
+    """A paper-family model: its flags checked; the protocol's own manifest settings and loader."""
+    common.check_paper_args(args)
+    return None, None
+
+
+# (settings, loader) of each family's evaluation (`common.family_options` names the family).
+SETUPS = {"paper": paper_setup, "released": converted_setup}
+
+
 def main(argv=None) -> int:
     """`unimate evaluate --config SPLIT --checkpoint C [options]`."""
     p = argparse.ArgumentParser(prog="unimate evaluate", description=(
@@ -101,11 +111,7 @@ def main(argv=None) -> int:
     checkpoint = None if args.checkpoint == "default" else pathlib.Path(args.checkpoint)
     if checkpoint is not None and not checkpoint.exists():
         raise EvaluateError(f"checkpoint not found: {checkpoint}")
-    settings = loader = None
-    if checkpoint is not None and model_family(checkpoint) == "released":
-        settings, loader = converted_setup(args)
-    else:
-        common.check_paper_args(args)
+    settings, loader = SETUPS[common.family_options(checkpoint).name](args)
     if args.text_model and not pathlib.Path(args.text_model).is_file():
         raise EvaluateError(f"--text-model not found: {args.text_model}")
     if args.data_dir and not pathlib.Path(args.data_dir).is_dir():

@@ -18,8 +18,8 @@ from unimate_jax.inference.batch import model_identity, plan, read_pairs, sample
 
 # The flags that change a clip (besides --steps/--cfg, which sample_pairs adds) and so are part
 # of its resume key; --batch-size never changes a clip.
+# (each family adds its own: `common.FamilyOptions.key_options`)
 KEY_OPTIONS = ("foot_lock", "precision", "root_trajectory", "replace_animations")
-CONVERTED_KEY_OPTIONS = ("normalization", "solver", "face", "text_encoder")
 
 
 def main(argv=None) -> int:
@@ -41,20 +41,18 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
 
     out = common.check_folder(pathlib.Path(args.out))
-    converted = common.model_family(args.checkpoint) == "released"
+    family = common.family_options(args.checkpoint)
     # (an empty prompt is a converted model's unconditional input, and an error for ours)
-    pairs = read_pairs(pathlib.Path(args.pairs), allow_empty_prompt=converted)
-    names = KEY_OPTIONS + (CONVERTED_KEY_OPTIONS if converted else ())
-    options = {name: getattr(args, name, None) for name in names}
+    pairs = read_pairs(pathlib.Path(args.pairs), allow_empty_prompt=family.empty_prompt)
+    options = {name: getattr(args, name, None) for name in KEY_OPTIONS + family.key_options}
     model = model_identity(args.checkpoint)
-    if converted:
-        common.check_official_args(args)   # the text encoder's folder, before the first line
+    family.check(args)   # e.g. the text encoder's folder, before the first line
 
     def load():
         # Every asset still to sample is checked against a converted model (joint count,
         # facing, normalization) before its text encoder loads; rigs of one slot count share
         # one compiled sampler.
-        return common.load_animator(args, lambda: skeletons(pairs, out, model, options, args))[0]
+        return family.load(args, lambda: skeletons(pairs, out, model, options, args))[0]
 
     sample_pairs(load, pairs, out, batch_size=args.batch_size, steps=args.steps, cfg=args.cfg,
                  model=model, options=options)
