@@ -213,7 +213,9 @@ def test_bad_input_is_one_error_line_and_keeps_existing_outputs(capsys, tiny_mod
         "edit_past_end": (edit + ["--joints", "head", "--start", 85], "runs past the 90 frames"),
         "single_window_too_long": (["edit", "--asset", CHICKEN_BVH, "--motion", CHICKEN_BVH,
                                     "--out", out, "--prompt", "pecks", "--joints", "head",
-                                    "--single-window"], "frames must be in [2, 32]"),
+                                    "--single-window"],
+                                   "the 90 frames of " + str(CHICKEN_BVH) + " from --start 0: "
+                                   "--single-window takes one window of 2 to 32 frames"),
         "overlap_too_big": (["edit", "--asset", CHICKEN_BVH, "--motion", CHICKEN_BVH, "--out", out,
                              "--prompt", "pecks", "--joints", "head", "--overlap", 8],
                             "overlap must be in [1, 7]"),

@@ -63,13 +63,23 @@ def transfer(animator, assets: Sequence, prompt: str, *, frames: int | None = No
     return [clips[i * samples:(i + 1) * samples] for i in range(len(rigs))]
 
 
+# Triangles drawn per mesh in a side-by-side preview: every one of a contact sheet's (three frames
+# per panel, cheap), and as many in a GIF as a single preview draws (`preview.render_preview`'s
+# 4000: the demo GLB's 3232 whole; 40% slower to render than 2000).
+SHEET_FACES = 20000
+GIF_FACES = 4000
+
+
 def side_by_side(path, clips: Sequence[Animation], assets: Sequence = (), titles: Sequence[str] = (),
-                 *, max_faces: int = 2000) -> Path:
+                 *, max_faces: int | None = None) -> Path:
     """One preview of several clips next to each other: a .gif (every frame; shorter clips hold
     their last frame) or a .png contact sheet (first, middle and last frame, one row per clip).
 
     assets: optional `io.RiggedAsset`s (a mesh is skinned where one has vertices), titles: one
-    line per panel. Written atomically."""
+    line per panel. max_faces: triangles drawn per mesh (default: `SHEET_FACES` for a .png,
+    `GIF_FACES` for a .gif); a mesh with more is drawn from an evenly spread subset, which leaves
+    holes (before issue 33 the default was 2000 for both, so the demo GLB's 3232 triangles showed
+    speckle holes all over the mesh). Written atomically."""
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix not in (".gif", ".png"):
@@ -78,6 +88,8 @@ def side_by_side(path, clips: Sequence[Animation], assets: Sequence = (), titles
         raise ApplicationError("nothing to preview")
     assets = list(assets) + [None] * (len(clips) - len(assets))
     titles = list(titles) + [c.name for c in clips[len(titles):]]
+    if max_faces is None:
+        max_faces = SHEET_FACES if suffix == ".png" else GIF_FACES
     panels = []
     for clip, asset, title in zip(clips, assets, titles):
         mesh = asset if asset is not None and getattr(asset, "num_vertices", 0) else None

@@ -26,11 +26,13 @@ def main(argv=None) -> int:
     p.add_argument("--prompt", required=True, action="append",
                    help="what the rig should do, e.g. 'walks forward' (repeatable: one clip per prompt)")
     p.add_argument("--out", required=True, help="output file (.glb or .bvh); several clips get _0.._N-1")
-    p.add_argument("--frames", type=common.positive(int),
-                   help="clip length at 30 fps (default: the model's, 60); longer clips are "
-                        "chained windows of the model's length under the same prompt, e.g. 180 "
-                        "frames: 4 windows of 60 (--single-window: one long window)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--frames", type=common.frames_arg,
+                   help="clip length at 30 fps, at least 2 (default: the model's, 60); longer "
+                        "clips are chained windows of the model's length under the same prompt, "
+                        "e.g. 180 frames: 4 windows of 60, any length (--single-window: one long "
+                        "window, at most 4x the model's: 240; with --chain: frames per segment, "
+                        "one window each)")
+    common.seed_arg(p)
     p.add_argument("--samples", type=common.positive(int), default=1, help="clips per prompt")
     p.add_argument("--preview", help="also render a preview .gif (or .mp4 with ffmpeg)")
     common.common_args(p)
@@ -58,6 +60,9 @@ def main(argv=None) -> int:
         args, [(asset.skeleton, fps)])
     applications.set_progress(animator, args, t0)
     long = applications.needs_windows(animator, args)
+    if args.frames and (args.single_window or args.chain or args.frames <= animator.window):
+        common.check_frames(animator, args.frames,
+                            "a --chain segment" if args.chain else "--single-window")
     if (args.overlap is not None or args.blend is not None) and not (args.chain or long
                                                                      or keyframes):
         raise common.CommandError("--overlap and --blend need --chain, --keyframes-from or "

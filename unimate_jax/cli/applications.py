@@ -21,9 +21,10 @@ import time
 from unimate_jax import applications as apps
 from unimate_jax.applications.windows import describe
 from unimate_jax import io, joint_groups
-from unimate_jax.cli.common import (CommandError, check_input, check_output, check_preview,
-                                    common_args, load_animator, output_paths, positive,
-                                    print_foot_lock, print_times, sampling_times)
+from unimate_jax.cli.common import (CommandError, check_frames, check_input, check_output,
+                                    check_preview, common_args, frames_arg, load_animator,
+                                    output_paths, positive, print_foot_lock, print_times,
+                                    sampling_times, seed_arg)
 from unimate_jax.motion import resample
 from unimate_jax.preview import render_preview
 
@@ -32,10 +33,10 @@ REST = apps.REST
 
 # ----------------------------------------------------------------------------- shared pieces
 def _generation_args(p: argparse.ArgumentParser, frames_help: str | None = None) -> None:
-    p.add_argument("--seed", type=int, default=0)
+    seed_arg(p)
     p.add_argument("--samples", type=positive(int), default=1, help="clips per prompt")
     if frames_help:
-        p.add_argument("--frames", type=positive(int), help=frames_help)
+        p.add_argument("--frames", type=frames_arg, help=frames_help)
     common_args(p)
 
 
@@ -103,12 +104,18 @@ def _write(paths, clips, asset, source_file, previews, titles, timings, t0, repl
         print(f"wrote {path}")
 
 
-def add_long_args(p: argparse.ArgumentParser) -> None:
-    """--single-window (long clips as one window) and --quiet."""
+def add_long_args(p: argparse.ArgumentParser, quiet: bool = True) -> None:
+    """--single-window (long clips as one window) and (unless `quiet` is False) --quiet."""
     p.add_argument("--single-window", action="store_true",
                    help="generate a clip longer than the model's window (60 frames for the "
                         "bundled model) as one long window, at most 4x the model's, instead of "
                         "overlapping windows of the model's length chained like --chain")
+    if quiet:
+        add_quiet_arg(p)
+
+
+def add_quiet_arg(p) -> None:
+    """--quiet: no progress lines."""
     p.add_argument("--quiet", action="store_true",
                    help="no progress lines on stderr (one per sampler call / window)")
 
@@ -169,7 +176,8 @@ def add_animate_args(p: argparse.ArgumentParser) -> None:
                    help="chain the --prompt segments into one clip, each starting from the "
                         "previous one's last frames")
     add_seam_args(g, "segment or window")
-    add_long_args(g)
+    add_long_args(g, quiet=False)
+    add_quiet_arg(p)  # a general option (every sampler call prints progress), not a long-clip one
 
 
 def check_animate_args(args) -> None:
@@ -299,7 +307,8 @@ def inbetween_main(argv=None) -> int:
     animator, timings["imports"], timings["checkpoint"] = load_animator(args, [_rig_check(asset, src)])
     set_progress(animator, args, t0)
     if args.single_window:
-        animator.check_frames(at[-1] - at[0] + 1)
+        check_frames(animator, at[-1] - at[0] + 1,
+                     subject=f"--at {args.at} (a {at[-1] - at[0] + 1}-frame clip)")
     t1 = time.perf_counter()
     rig = animator.prepare(asset)
     timings["rig"] = time.perf_counter() - t1
@@ -332,16 +341,21 @@ def edit_main(argv=None) -> int:
     p.add_argument("--asset", required=True, help="the rig: .glb, .gltf, .bvh or .fbx")
     p.add_argument("--motion", required=True, help="the motion to edit (same rig)")
     p.add_argument("--joints", required=True,
-                   help="what to resample: a group (upper_body) or comma-separated groups and "
-                        "raw joint names (head,mixamorig:LeftArm+)")
+                   help="what to resample: a group (upper_body, lower_body, head, tail, wings, "
+                        "arms, left_arm, right_arm, legs, left_leg, right_leg, fins) or "
+                        "comma-separated groups and raw joint names; a name ending in '+' adds "
+                        "that joint's descendants (mixamorig:LeftArm+ is the whole left arm down "
+                        "to the fingers; without '+' only that joint), e.g. "
+                        "head,mixamorig:LeftArm+")
     p.add_argument("--prompt", action="append", required=True,
                    help="what the chosen joints should do (repeatable: one clip per prompt)")
     p.add_argument("--out", required=True, help="output file (.glb or .bvh); several clips get _0.._N-1")
     p.add_argument("--clip", help="which animation of a multi-animation file (name or index)")
     p.add_argument("--start", type=int, default=0, help="first frame of the motion to edit (30 fps)")
     p.add_argument("--preview", help="also render a preview .gif (or .mp4 with ffmpeg)")
-    _generation_args(p, "frames to edit from --start (default: to the end of the motion; beyond "
-                        "the model's window, overlapping windows of it)")
+    _generation_args(p, "frames to edit from --start, at least 2 (default: to the end of the "
+                        "motion; beyond the model's window, overlapping windows of it, any length; "
+                        "--single-window: at most 4x the model's)")
     add_seam_args(p)
     add_long_args(p)
     args = p.parse_args(argv)
@@ -367,7 +381,8 @@ def edit_main(argv=None) -> int:
     animator, timings["imports"], timings["checkpoint"] = load_animator(args, [_rig_check(asset, src)])
     set_progress(animator, args, t0)
     if args.single_window:
-        animator.check_frames(frames)
+        check_frames(animator, frames, subject=None if args.frames is not None
+                     else f"the {frames} frames of {args.motion} from --start {args.start}")
     t1 = time.perf_counter()
     rig = animator.prepare(asset)
     timings["rig"] = time.perf_counter() - t1
@@ -406,9 +421,9 @@ def transfer_main(argv=None) -> int:
     p.add_argument("--preview", help="side-by-side preview (.gif, or a .png contact sheet); "
                                      "default OUT/preview.gif")
     p.add_argument("--no-preview", action="store_true", help="write no preview")
-    p.add_argument("--quiet", action="store_true",
-                   help="no progress lines on stderr (one per sampler call)")
-    _generation_args(p, "clip length at 30 fps (default: the model's, 60)")
+    add_quiet_arg(p)
+    _generation_args(p, "clip length at 30 fps: 2 to 4x the model's window (default: the model's, "
+                        "60; one window, no chaining)")
     args = p.parse_args(argv)
 
     srcs = [check_input(a) for a in args.assets]
@@ -443,7 +458,7 @@ def transfer_main(argv=None) -> int:
     animator, timings["imports"], timings["checkpoint"] = load_animator(
         args, [_rig_check(a, s) for (a, _), s in zip(loaded, srcs)])
     set_progress(animator, args, t0)
-    frames = animator.check_frames(args.frames)
+    frames = check_frames(animator, args.frames, "a transfer clip")
     t1 = time.perf_counter()
     rigs = [animator.prepare(asset) for asset, _ in loaded]
     timings["rig"] = time.perf_counter() - t1

@@ -115,6 +115,61 @@ def positive(kind):
     return parse
 
 
+SEED_HELP = ("random seed of the sampler's noise (default 0): the same seed, prompt and options give "
+             "the same clip; clip k of --samples starts from the noise of (seed, k), window or "
+             "chain segment i of a long clip from (seed + i, k); another seed gives another take")
+
+
+def seed_arg(p) -> None:
+    """--seed with its help (every generating command)."""
+    p.add_argument("--seed", type=int, default=0, help=SEED_HELP)
+
+
+def frames_arg(text: str) -> int:
+    """The argparse type of --frames: a whole number >= 2 (what every command takes; longer than
+    the model's window runs in windows, `check_frames` says the rest)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number of frames, got {text!r}") from None
+    if value < 2:
+        raise argparse.ArgumentTypeError(
+            f"must be at least 2, got {text!r} (a clip needs 2 frames; longer than the model's "
+            "window, 60 frames for the bundled model, runs in chained windows)")
+    return value
+
+
+def longest_window(animator) -> int:
+    """The most frames one sampler window of `animator` takes (4x the window for our models, the
+    window itself for a converted released model)."""
+    for n in (4 * animator.window, animator.window):
+        try:
+            animator.check_frames(n)
+            return n
+        except UnimateError:
+            continue
+    return animator.window
+
+
+def check_frames(animator, frames, what: str = "--single-window", subject: str | None = None) -> int:
+    """`animator.check_frames` of one window of `frames` frames (--single-window, a --chain
+    segment, a transfer clip), its refusal said as what really works: at least 2 frames; `what`
+    takes one window of at most `longest_window`; longer clips run in chained windows where the
+    command does that (--frames without --single-window on animate, edit, inbetween). `subject`
+    names the length in the message (default `--frames N`)."""
+    try:
+        return animator.check_frames(frames)
+    except UnimateError:
+        most, window = longest_window(animator), animator.window
+        chained = ("drop --single-window to run it in chained windows" if what == "--single-window"
+                   else "`unimate animate --frames N` without --chain runs longer clips in "
+                        "chained windows")
+        subject = f"--frames {frames}" if subject is None else subject
+        raise CommandError(f"{subject}: {what} takes one window of 2 to {most} frames for "
+                           f"this model (trained on {window}-frame windows); {chained} of "
+                           f"{window}") from None
+
+
 def common_args(p: argparse.ArgumentParser) -> None:
     """--steps, --cfg, --checkpoint, --foot-lock, --precision, --root-trajectory,
     --replace-animations."""

@@ -17,7 +17,9 @@ def main(argv=None) -> int:
     p.add_argument("--out", default=str(DEFAULT_MODEL), help="output .npz (default: the bundled file)")
     p.add_argument("--clips-per-motion", type=int, default=24)
     p.add_argument("--hidden", type=int, default=0, help="tanh hidden units (0: logistic regression)")
-    p.add_argument("--seed", type=int, default=TRAIN_SEED)
+    p.add_argument("--seed", type=int, default=TRAIN_SEED,
+                   help=f"random seed of the training clips and the initialisation (default "
+                        f"{TRAIN_SEED}, the bundled judge's)")
     args = p.parse_args(argv)
     model, report = train_zoo_classifier(seed=args.seed, clips_per_motion=args.clips_per_motion,
                                          hidden=args.hidden)

@@ -18,7 +18,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--clips-per-family", type=int, default=8)
     parser.add_argument("--skeletons-per-family", type=int, default=2)
     parser.add_argument("--frames", type=int, default=90, help="frames per clip at 30 fps")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=int, default=0,
+                        help="random seed of the rigs and clips (default 0): the same seed gives "
+                             "the same zoo")
     parser.add_argument("--name-styles", nargs="+", choices=NAME_STYLES, default=None,
                         help="joint-naming styles drawn per skeleton (default: the builder's names)")
     args = parser.parse_args(argv)
