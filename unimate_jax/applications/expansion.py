@@ -42,6 +42,13 @@ def default_overlap(frames: int) -> int:
 # the default model's blended joins measure 0.09-0.16, docs/applications.md).
 JOIN_BAR = 1.0
 
+# `blend_join(damped=True)`: its velocity offsets decay at DAMPING / blend frames after the first
+# two generated frames. Off by default: measured over seeds (benchmarks/bench_seams.py,
+# docs/applications.md) it gives the same seam ratios as the linear continuation and a larger
+# change inside the blend; it only shortens the dive after a held velocity spike.
+DAMPED_BLEND = False
+DAMPING = 4.0
+
 
 def join_frames(num_segments: int, frames: int, overlap: int) -> list[int]:
     """Index (in the long clip) of the first generated frame after each join."""
@@ -130,7 +137,8 @@ def chain_segments(animator, asset, prompts, *, frames: int | None = None, overl
     return out
 
 
-def blend_join(segment: Animation, start: int, frames: int, before=None, hold=None) -> Animation:
+def blend_join(segment: Animation, start: int, frames: int, before=None, hold=None,
+               damped: bool | None = None) -> Animation:
     """Eases the generated frames after a held overlap onto the held motion (an inertialization
     blend: position and velocity continuous at the join).
 
@@ -146,7 +154,17 @@ def blend_join(segment: Animation, start: int, frames: int, before=None, hold=No
     the segment's frame 0, needed when `start` is 1 (an overlap of one frame). `hold`: optional
     (T, J) bool of held (frame, joint) entries (an edit's kept joints, keyframes inside the
     window): they get no offset (the root none where hold[:, 0]), so they stay exact.
+
+    `damped` (default `DAMPED_BLEND`, off): the velocity part of the offsets decays after the first
+    two generated frames, o_i = (o_0 + i (o_1 - o_0) exp(-lam max(i - 1, 0))) w_i with lam =
+    `DAMPING` / `frames`, instead of continuing linearly: the first two generated frames are the
+    same, but a velocity mismatch is not integrated over the whole blend. Linear, a one-frame
+    velocity spike at the end of the held motion (a 20-unit root drop of the demo fox's "a fox
+    runs", seed 0) is carried for ten frames: the fox dives towards the floor (and is raised out
+    of it, `unsink`); damped, it turns after two frames. The seam ratio is the same either way
+    (the spike is in the held frames), so the default stays linear.
     """
+    damped = DAMPED_BLEND if damped is None else damped
     if frames <= 0 or not 1 <= start < segment.num_frames or (start < 2 and before is None):
         return segment
     q, p = segment.rotations, segment.root_positions
@@ -163,8 +181,14 @@ def blend_join(segment: Animation, start: int, frames: int, before=None, hold=No
     s1 = p[start - 1] + 2.0 * step - p[start + 1] if n > 1 else s0
     i = np.arange(n)
     w = 0.5 * (1.0 + np.cos(np.pi * i / frames))  # 1 at `start`, -> 0
-    rotvec = (o0[None] + i[:, None, None] * (o1 - o0)[None]) * w[:, None, None]  # (n, J, 3)
-    shift = (s0[None] + i[:, None] * (s1 - s0)[None]) * w[:, None]
+    # The velocity term: o_1 - o_0 per frame. Linear (the default), it grows for the whole
+    # blend; damped, it is exact at the first two generated frames (so they still continue the
+    # held motion) and then decays at DAMPING / frames per frame: a one-frame spike in the held
+    # motion's last velocity (the small model's jitter) is carried for a frame or two instead
+    # of being integrated into a dive over the whole blend.
+    vel = i * (np.exp(-DAMPING / frames * np.maximum(i - 1, 0)) if damped else 1.0)
+    rotvec = (o0[None] + vel[:, None, None] * (o1 - o0)[None]) * w[:, None, None]  # (n, J, 3)
+    shift = (s0[None] + vel[:, None] * (s1 - s0)[None]) * w[:, None]
     if hold is not None:
         keep = np.asarray(hold, bool)[start:start + n]  # (n, J)
         rotvec = np.where(keep[..., None], 0.0, rotvec)

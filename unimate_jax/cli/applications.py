@@ -152,6 +152,25 @@ def print_windows(plan, clips, describe_again: bool = True) -> None:
         r = apps.join_report(clip, plan.joins)
         print(f"seams (clip {s}) at frames {plan.joins}: velocity jump / median frame-to-frame "
               "change = " + ", ".join(f"{x:.2f}" for x in r["ratios"]))
+        note_rough_seams("seam", f"clip {s}", plan.joins, r["ratios"])
+
+
+def note_rough_seams(what: str, which: str, joins, ratios) -> list[str]:
+    """One `note:` line on stderr per seam (or chain join) rougher than the clip's own frames:
+    its `join_report` ratio, as printed (2 decimals), above `apps.JOIN_BAR`, with what to try.
+    Returns the lines."""
+    lines = []
+    for b, x in zip(joins, ratios):
+        if round(x, 2) > apps.JOIN_BAR:
+            lines.append(
+                f"note: the {what} at frame {b} ({which}) is rougher than the clip's own frames "
+                f"(velocity jump {x:.2f}x the median frame-to-frame change, above "
+                f"{apps.JOIN_BAR:g}): it may snap or stumble there; try a longer --overlap (more "
+                f"frames held from before the {what}), a longer --blend (more frames eased after "
+                "it), or another --seed")
+    for line in lines:
+        print(line, file=sys.stderr)
+    return lines
 
 
 def _bvh_note(out: pathlib.Path, src: pathlib.Path) -> None:
@@ -243,6 +262,7 @@ def animate_clips(animator, rig, args, keyframes=None) -> list:
                 r = apps.join_report(clip, joins)
                 print(f"joins (sample {s}) at frames {joins}: velocity jump / median "
                       "frame-to-frame change = " + ", ".join(f"{x:.2f}" for x in r["ratios"]))
+                note_rough_seams("join", f"sample {s}", joins, r["ratios"])
         return clips
     if keyframes is None:  # --frames beyond the model's window: chained windows of each prompt
         plan = apps.long_plan(animator, rig, args.prompt, args.frames, overlap=args.overlap,
