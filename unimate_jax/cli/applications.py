@@ -165,9 +165,10 @@ def note_rough_seams(what: str, which: str, joins, ratios) -> list[str]:
             lines.append(
                 f"note: the {what} at frame {b} ({which}) is rougher than the clip's own frames "
                 f"(velocity jump {x:.2f}x the median frame-to-frame change, above "
-                f"{apps.JOIN_BAR:g}): it may snap or stumble there; try a longer --overlap (more "
-                f"frames held from before the {what}), a longer --blend (more frames eased after "
-                "it), or another --seed")
+                f"{apps.JOIN_BAR:g}): it may snap or stumble there; try another --seed (most "
+                f"seeds join below 1), or a longer --overlap (more frames held before each "
+                f"{what}; it moves every {what} but the first) or --blend (more frames eased "
+                f"after it); docs/applications.md, 'Reading the ratio'")
     for line in lines:
         print(line, file=sys.stderr)
     return lines
