@@ -99,3 +99,15 @@ def test_the_bench_compares_the_blends():
     assert "DAMPED_BLEND" in text and "linear" in text and "damped" in text
     doc = (ROOT / "docs" / "applications.md").read_text()
     assert "benchmarks/bench_seams.py" in doc and "note: the seam at frame" in doc
+
+
+# ----------------------------------------------------------------------------- item 7: limits
+def test_the_readme_shows_what_the_model_does_to_the_chicken():
+    readme = (ROOT / "README.md").read_text()
+    strip = ROOT / "docs" / "chicken_limits.png"
+    assert "docs/chicken_limits.png" in readme and strip.exists()
+    assert strip.stat().st_size < 300_000
+    assert "rough, stiff approximation" not in readme
+    for figure in ("17.6", "19.5"):
+        assert figure in readme
+    assert (ROOT / "benchmarks" / "chicken_limits.py").exists()
