@@ -116,3 +116,27 @@ def animator(tiny_model):
     from unimate_jax.inference import Animator
 
     return Animator.load(tiny_model)
+
+
+def run_command(capsys, *args):
+    """(exit code, stdout, stderr) of `unimate ARGS` run in-process."""
+    from unimate_jax.cli import main
+
+    rc = main([str(a) for a in args])
+    out = capsys.readouterr()
+    return rc, out.out, out.err
+
+
+def help_text(capsys, *args) -> str:
+    """The `--help` text of `unimate ARGS` (which must exit 0)."""
+    from unimate_jax.cli import main
+
+    with pytest.raises(SystemExit) as e:
+        main([str(a) for a in args] + ["--help"])
+    assert e.value.code == 0
+    return capsys.readouterr().out
+
+
+def tiny_args(tiny_model):
+    """The flags that run a command on the tiny random model with 2 steps."""
+    return ("--checkpoint", tiny_model, "--steps", 2)

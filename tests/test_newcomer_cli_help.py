@@ -12,28 +12,10 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from conftest import DEMO_GLB, ROOT
+from conftest import DEMO_GLB, ROOT, help_text, run_command, tiny_args
 from unimate_jax import applications as apps
 from unimate_jax import io
 from unimate_jax.animation import Animation
-from unimate_jax.cli import main
-
-
-def run(capsys, *args):
-    rc = main([str(a) for a in args])
-    out = capsys.readouterr()
-    return rc, out.out, out.err
-
-
-def help_text(capsys, *args) -> str:
-    with pytest.raises(SystemExit) as e:
-        main([str(a) for a in args] + ["--help"])
-    assert e.value.code == 0
-    return capsys.readouterr().out
-
-
-def common(tiny_model):
-    return ("--checkpoint", tiny_model, "--steps", 2)
 
 
 # ----------------------------------------------------------------------------- item 8
@@ -50,14 +32,14 @@ def test_joints_help_explains_plus(capsys):
 
 
 def test_frames_1_says_what_works(capsys, tiny_model, tmp_path):
-    rc, _, err = run(capsys, "animate", "--asset", DEMO_GLB, "--prompt", "walks", "--out",
-                     tmp_path / "a.glb", "--frames", 1, *common(tiny_model))
+    rc, _, err = run_command(capsys, "animate", "--asset", DEMO_GLB, "--prompt", "walks", "--out",
+                     tmp_path / "a.glb", "--frames", 1, *tiny_args(tiny_model))
     (line,) = [l for l in err.splitlines() if l.startswith("error:")]
     assert rc == 2 and "[2, " not in line
     assert "must be at least 2" in line and "chained windows" in line
     # --single-window past 4 windows (tiny model: 8 frames, at most 32) says to drop it.
-    rc, _, err = run(capsys, "animate", "--asset", DEMO_GLB, "--prompt", "walks", "--out",
-                     tmp_path / "a.glb", "--frames", 33, "--single-window", *common(tiny_model))
+    rc, _, err = run_command(capsys, "animate", "--asset", DEMO_GLB, "--prompt", "walks", "--out",
+                     tmp_path / "a.glb", "--frames", 33, "--single-window", *tiny_args(tiny_model))
     (line,) = [l for l in err.splitlines() if l.startswith("error:")]
     assert rc == 2 and "[2, " not in line
     assert "--single-window takes one window of 2 to 32 frames" in line
@@ -67,7 +49,7 @@ def test_frames_1_says_what_works(capsys, tiny_model, tmp_path):
 
 
 def test_model_info_says_the_joints_are_padded_to_a_bucket(capsys):
-    rc, out, err = run(capsys, "model-info", "--config", ROOT / "configs/tiny.py", "--frames", 8,
+    rc, out, err = run_command(capsys, "model-info", "--config", ROOT / "configs/tiny.py", "--frames", 8,
                        "--joints", 10)
     assert rc == 0, err
     assert "J=16" in out and "joints: 10 requested, padded up to joint bucket 16" in out

@@ -10,29 +10,11 @@ import re
 import numpy as np
 import pytest
 
-from conftest import CHICKEN_BVH, ROOT
+from conftest import CHICKEN_BVH, ROOT, run_command, tiny_args
 from unimate_jax import applications as apps
 from unimate_jax import io
 from unimate_jax.animation import Animation
 from unimate_jax.applications import expansion
-from unimate_jax.cli import main
-
-
-def run(capsys, *args):
-    rc = main([str(a) for a in args])
-    out = capsys.readouterr()
-    return rc, out.out, out.err
-
-
-def help_text(capsys, *args) -> str:
-    with pytest.raises(SystemExit) as e:
-        main([str(a) for a in args] + ["--help"])
-    assert e.value.code == 0
-    return capsys.readouterr().out
-
-
-def common(tiny_model):
-    return ("--checkpoint", tiny_model, "--steps", 2)
 
 
 # ----------------------------------------------------------------------------- item 5: seams
@@ -53,8 +35,8 @@ def test_every_printed_ratio_above_the_bar_has_its_note(capsys, tiny_model, tmp_
     for each one above, none for the others, in a long clip and a --chain."""
     args = (["--prompt", "walks", "--prompt", "jumps", "--prompt", "turns", "--chain", "--frames", 8,
              "--overlap", 2] if chain else ["--prompt", "walks", "--frames", 32])
-    rc, out, err = run(capsys, "animate", "--asset", CHICKEN_BVH, *args, "--out",
-                       tmp_path / "c.bvh", "--quiet", "--seed", 3, *common(tiny_model))
+    rc, out, err = run_command(capsys, "animate", "--asset", CHICKEN_BVH, *args, "--out",
+                       tmp_path / "c.bvh", "--quiet", "--seed", 3, *tiny_args(tiny_model))
     assert rc == 0, err
     line = next(l for l in out.splitlines() if l.startswith("joins (" if chain else "seams ("))
     frames = [int(x) for x in re.search(r"at frames \[([\d, ]+)\]", line).group(1).split(",")]

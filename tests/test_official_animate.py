@@ -174,7 +174,7 @@ def test_face_flag_makes_a_rig_without_a_facing_pair_work(workspace, tmp_path):
     ("narrow", "is 512 wide; the converted model takes 768"),
     ("no_encoder", "--text-encoder DIR"),
     ("family", "invalid choice"),
-    ("window", "released models generate 60 frames"),
+    ("window", "--single-window takes one window of 2 to 60 frames"),
 ])
 def test_bad_input_is_one_error_line_and_writes_nothing(workspace, tmp_path, capsys, monkeypatch,
                                                         case, match):
@@ -309,7 +309,7 @@ def test_one_window_is_at_most_60_frames(workspace, tmp_path, capsys):
                   "walk", "--out", str(tmp_path / "b.bvh")]):
         assert cli.main(argv + common) == 2
         err = capsys.readouterr().err.strip().splitlines()
-        assert len(err) == 1 and "released models generate 60 frames" in err[0], err
+        assert len(err) == 1 and "--single-window takes one window of 2 to 60 frames" in err[0], err
     assert list(tmp_path.iterdir()) == []
     out = tmp_path / "long.bvh"
     assert cli.main(["inbetween", "--asset", rig, "--from", "rest", "--at", "0,70", "--prompt",
