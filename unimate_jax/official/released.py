@@ -1,9 +1,8 @@
 """The released family behind the family interface (`unimate_jax.family`): a converted released
 model wherever the `inference.Animator` runs (animate, sample, evaluate, the applications).
 
-    family = ReleasedFamily(official.load(path), FlanT5.load(dir, width=768),
-                            normalization="objaverse", solver="euler")
-    animator = Animator(family)
+    animator = Animator.load(path, text_encoder=dir)   # = Animator(ReleasedFamily(
+    #     official.load(path), FlanT5.load(dir, width=768), normalization=..., solver="euler"))
     rig = animator.prepare(asset)                  # canonical rig + joint-axis conditioning
     clips = animator.animate(rig, prompts, seed=0, samples=1)   # -> [Animation] on the asset
 
