@@ -28,7 +28,7 @@ from unimate_jax.animation import Animation
 from unimate_jax.data.batch import build_skeleton_batch, joint_bucket
 from unimate_jax.family import frames
 from unimate_jax.family.decode import decode_clip
-from unimate_jax.family.request import AnimateError, Request, Rig
+from unimate_jax.family.request import AnimateError, Request, Rig, check_known
 from unimate_jax.model.tadit import TADiT
 from unimate_jax.post import raise_out_of_floor, rig_ground_level
 from unimate_jax.sampling import make_sampler
@@ -48,21 +48,6 @@ def clip_noise(seed: int, sample: int, frames: int, joints: int, bucket: int) ->
     rng = np.random.default_rng([int(seed) & 0xFFFFFFFF, int(sample), 0xA417])
     out[:, :joints] = rng.standard_normal((frames, joints, 12), dtype=np.float32)
     return out
-
-
-def _check_known(request: Request, t: int) -> None:
-    """AnimateError unless a request's known values and mask have the clip's shapes."""
-    if request.known is None and request.known_mask is None:
-        return
-    j = request.rig.num_joints
-    if request.known is None or request.known_mask is None:
-        raise AnimateError("known values need both `known` and `known_mask`")
-    known, mask = np.asarray(request.known), np.asarray(request.known_mask)
-    if known.shape != (t, j, 12) or mask.shape != (t, j):
-        raise AnimateError(f"known values of shape {known.shape} and mask {mask.shape}; the clip "
-                           f"needs ({t}, {j}, 12) and ({t}, {j})")
-    if not np.all(np.isfinite(known)):
-        raise AnimateError("known values contain NaN or inf")
 
 
 def _known_arrays(requests, frames: int, bucket: int) -> tuple[np.ndarray, np.ndarray]:
@@ -173,7 +158,7 @@ class PaperFamily:
         return prompt.strip()
 
     def check_request(self, request: Request, frames: int) -> None:
-        _check_known(request, frames)
+        check_known(request, frames)
 
     # ------------------------------------------------------------------ rig preparation
     def prepare(self, asset, up_axis: str = "y") -> Rig:

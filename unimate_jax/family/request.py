@@ -82,3 +82,19 @@ class Request:
     known_mask: np.ndarray | None = dataclasses.field(default=None, compare=False)
     frame: object = dataclasses.field(default=None, compare=False)
     ground: float | None = dataclasses.field(default=None, compare=False)
+
+
+def check_known(request: Request, frames: int) -> None:
+    """AnimateError unless a request's known values and mask have the clip's shapes, (frames,
+    J, 12) and (frames, J) (every family's `Request.known` layout), and are finite."""
+    if request.known is None and request.known_mask is None:
+        return
+    j = request.rig.num_joints
+    if request.known is None or request.known_mask is None:
+        raise AnimateError("known values need both `known` and `known_mask`")
+    known, mask = np.asarray(request.known), np.asarray(request.known_mask)
+    if known.shape != (frames, j, 12) or mask.shape != (frames, j):
+        raise AnimateError(f"known values of shape {known.shape} and mask {mask.shape}; the clip "
+                           f"needs ({frames}, {j}, 12) and ({frames}, {j})")
+    if not np.all(np.isfinite(known)):
+        raise AnimateError("known values contain NaN or inf")

@@ -51,7 +51,7 @@ class Animator:
     """
 
     def __init__(self, family, *, foot_lock: bool = False, **paper_options):
-        if not hasattr(family, "sample"):  # a paper-family model file (the historical signature)
+        if isinstance(family, model_file.ModelFile):  # a paper-family model file, as it always was
             family = PaperFamily(family, **paper_options)
         elif paper_options:
             raise AnimateError(f"options {sorted(paper_options)} belong to the family, not the Animator")

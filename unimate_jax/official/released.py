@@ -36,6 +36,7 @@ from unimate_jax import kinematics
 from unimate_jax import rotations as rot
 from unimate_jax.errors import UnimateError
 from unimate_jax.family.decode import pin_root
+from unimate_jax.family.request import check_known
 from unimate_jax.names import standardize
 from unimate_jax.official.condition import caption, load_asset, model_limits, rig_conditioning
 from unimate_jax.official.forward import COND_KEYS
@@ -199,16 +200,7 @@ class ReleasedFamily:
     def check_request(self, request, frames: int) -> None:
         if not isinstance(request.rig, PreparedRig):
             raise ReleasedAnimateError("the request's rig was not prepared by this family")
-        if (request.known is None) != (request.known_mask is None):
-            raise ReleasedAnimateError("held values need both `known` and `known_mask`")
-        if request.known is not None:
-            j = request.rig.num_joints
-            if np.shape(request.known) != (frames, j, 12) or np.shape(request.known_mask) != (frames, j):
-                raise ReleasedAnimateError(f"held values of shape {np.shape(request.known)} and mask "
-                                           f"{np.shape(request.known_mask)}; the clip needs "
-                                           f"({frames}, {j}, 12) and ({frames}, {j})")
-            if not np.all(np.isfinite(request.known)):
-                raise ReleasedAnimateError("held values contain NaN or inf")
+        check_known(request, frames)
 
     # -------------------------------------------------------------- rig preparation
     def prepare(self, asset, face=None) -> PreparedRig:

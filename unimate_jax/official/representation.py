@@ -169,7 +169,7 @@ def encode(rig: Rig, animation: Animation, start: int = 0) -> tuple[np.ndarray, 
     return norm.transpose(1, 2, 0)[None], clip.transpose(1, 2, 0)[None]
 
 
-def denormalise(rig: Rig, feats) -> np.ndarray:
+def _denormalise(rig: Rig, feats) -> np.ndarray:
     """Normalised official features (slots or J, 12, T), or (1, slots or J, 12, T), -> raw
     features (T, J, 12) on the rig's joints (the per-family statistics `rig.mean`, `rig.std`)."""
     feats = np.asarray(feats, np.float64)
@@ -208,7 +208,7 @@ def decode(rig: Rig, feats, route: str = "fk") -> np.ndarray:
     route "fk": forward kinematics of the rotation slots on the rig's grounded rest offsets;
     "ric": the position channels. Both take the root path from the integrated velocities.
     """
-    data = denormalise(rig, feats)
+    data = _denormalise(rig, feats)
     facing, root = _root(data[:, 0])
     if route == "ric":
         local = np.einsum("tji,tkj->tki", facing, data[:, 1:, :3])
@@ -230,7 +230,7 @@ def to_animation(rig: Rig, feats, name: str = "unimate", anchor: Anchor | None =
     scale and ground, `rest_anchor`); the rotations undo the rest root turn; the clip plays at
     `rig.fps`.
     """
-    data = denormalise(rig, feats)
+    data = _denormalise(rig, feats)
     _, root = _root(data[:, 0])
     mats = _local_rotations(rig, data)
     t0 = rot.quat_to_matrix(rig.rest_rotation)
